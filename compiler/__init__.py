@@ -1,0 +1,1 @@
+"""The pshev compiler: AST -> flat model -> DAE -> causal blocks -> code -> results."""

@@ -1,0 +1,149 @@
+"""The DAE IR: the flat model as sympy equations over a variable table (IR 3 of the pipeline).
+
+Contract
+--------
+* Every scalar variable of the flat model is one `DaeVar` with a plain `sympy.Symbol` named as
+  in the flat model (``inertia1.w``, ``x[2]``).
+* Time derivatives are symbols too: ``der_symbol(x)`` is ``Symbol('der(x)')``; a second
+  derivative is ``der(der(x))``. `DAE.derivatives` maps each differentiated variable to its
+  derivative symbol (only first derivatives occur in a fresh DAE; index reduction adds more).
+* `equations` are residuals ``r == 0`` over: time, continuous unknowns and their derivative
+  symbols, parameters, discrete variables, `pre(...)` symbols and relation symbols. The
+  continuous unknowns are the `DaeVar`s with kind 'continuous' plus the derivative symbols.
+* Relations outside `noEvent` are replaced by Boolean symbols (`Relation.symbol`) so that the
+  runtime can freeze them between events; `Relation.expr` is the sympy relational whose sign
+  change is the zero crossing. Inside `noEvent` relations stay inline.
+* `sample(start, interval)` becomes a Boolean symbol listed in `samples`.
+* Discrete variables (kind 'discrete') are defined by `discrete_equations` (``v = expr``) or
+  by the assignments of `when_clauses`; the continuous part treats them as known.
+* Parameters (kind 'parameter' or 'constant') carry `binding`, a sympy expression of other
+  parameters (or a number); `parameter_order` lists them so that each binding only uses
+  earlier ones. Parameters stay symbols in the equations, so a compiled model can be run with
+  other parameter values without recompiling (structural parameters are already evaluated by
+  the flattener).
+
+Nothing in this module imports lark or the parse tree.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Mapping, Optional
+
+import sympy
+
+from pshev_dsl.diagnostics import Span
+
+TIME = sympy.Symbol("time")
+
+
+def der_symbol(sym: sympy.Symbol) -> sympy.Symbol:
+    """The symbol that stands for the time derivative of `sym`."""
+    return sympy.Symbol(f"der({sym.name})")
+
+
+def pre_symbol(sym: sympy.Symbol) -> sympy.Symbol:
+    """The symbol that stands for `pre(sym)`, the value of `sym` before the current event."""
+    return sympy.Symbol(f"pre({sym.name})")
+
+
+@dataclass(frozen=True)
+class DaeVar:
+    """One scalar variable. kind: 'continuous' | 'discrete' | 'parameter' | 'constant' | 'input'.
+
+    type: 'Real' | 'Integer' | 'Boolean'. `start` is a number or a sympy expression of
+    parameters; `fixed` says whether start must hold at the initial time. `state_select` is one
+    of 'never', 'avoid', 'default', 'prefer', 'always'.
+    """
+
+    name: str
+    symbol: sympy.Symbol
+    kind: str
+    type: str = "Real"
+    start: object = None
+    fixed: bool = False
+    nominal: Optional[float] = None
+    state_select: str = "default"
+    unit: str = ""
+    min: Optional[float] = None
+    max: Optional[float] = None
+    binding: object = None  # parameters: sympy expression or number
+    description: str = ""
+    span: Optional[Span] = field(default=None, compare=False)
+
+
+@dataclass(frozen=True)
+class DaeEquation:
+    """`residual == 0`. `text` is the equation as the user wrote it (for messages)."""
+
+    residual: sympy.Expr
+    text: str = ""
+    span: Optional[Span] = field(default=None, compare=False)
+    origin: str = ""  # instance path of the component that declared it, '' for the top
+
+
+@dataclass(frozen=True)
+class Relation:
+    """A relation that generates events: `symbol` is True while `expr` holds."""
+
+    symbol: sympy.Symbol
+    expr: sympy.Basic  # a sympy relational (<, <=, >, >=) over continuous and known symbols
+    span: Optional[Span] = field(default=None, compare=False)
+
+
+@dataclass(frozen=True)
+class Sample:
+    """`sample(start, interval)`: `symbol` is True exactly at start + k*interval."""
+
+    symbol: sympy.Symbol
+    start: object  # number or parameter expression
+    interval: object
+    span: Optional[Span] = field(default=None, compare=False)
+
+
+@dataclass(frozen=True)
+class WhenClause:
+    """`when condition then ... elsewhen ...`: one branch per (condition, actions).
+
+    actions: tuple of ('assign', Symbol, Expr) | ('reinit', Symbol, Expr) |
+    ('assert', cond Expr, message str) | ('terminate', message str).
+    """
+
+    branches: tuple  # ((condition sympy Boolean, actions), ...)
+    span: Optional[Span] = field(default=None, compare=False)
+
+
+@dataclass(frozen=True)
+class Experiment:
+    start_time: float = 0.0
+    stop_time: float = 1.0
+    interval: Optional[float] = None  # None: stop_time / 500
+    tolerance: float = 1e-6
+
+
+@dataclass(frozen=True)
+class DAE:
+    name: str
+    variables: tuple  # tuple[DaeVar, ...], every scalar of the flat model
+    equations: tuple  # tuple[DaeEquation, ...], continuous equations
+    initial_equations: tuple = ()  # tuple[DaeEquation, ...], from `initial equation`
+    derivatives: Mapping = field(default_factory=dict)  # Symbol -> der Symbol
+    parameter_order: tuple = ()  # tuple[Symbol, ...]
+    discrete_equations: tuple = ()  # tuple[(Symbol, Expr, Span)], outside when-clauses
+    when_clauses: tuple = ()
+    relations: tuple = ()
+    samples: tuple = ()
+    experiment: Experiment = Experiment()
+    time: sympy.Symbol = TIME
+
+    def var(self, name: str) -> DaeVar:
+        for v in self.variables:
+            if v.name == name:
+                return v
+        raise KeyError(name)
+
+    def of_kind(self, *kinds: str) -> tuple:
+        return tuple(v for v in self.variables if v.kind in kinds)
+
+    def unknowns(self) -> tuple:
+        """Continuous unknowns: continuous variables and the derivative symbols."""
+        return tuple(v.symbol for v in self.of_kind("continuous")) + tuple(self.derivatives.values())
