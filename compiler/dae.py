@@ -134,6 +134,7 @@ class DAE:
     samples: tuple = ()
     experiment: Experiment = Experiment()
     time: sympy.Symbol = TIME
+    assertions: tuple = ()  # ((condition, message, span), ...) checked during simulation
 
     def var(self, name: str) -> DaeVar:
         for v in self.variables:
@@ -147,3 +148,99 @@ class DAE:
     def unknowns(self) -> tuple:
         """Continuous unknowns: continuous variables and the derivative symbols."""
         return tuple(v.symbol for v in self.of_kind("continuous")) + tuple(self.derivatives.values())
+
+
+# ---------------------------------------------------------------------------- stage 3
+def from_flat(flat) -> DAE:
+    """Stage 3: the flat model (compiler.flatten.FlatModel) as a DAE."""
+    variables = tuple(_dae_var(v) for v in flat.variables if v.type != "String")
+    kinds = {v.symbol: v.kind for v in variables}
+    equations, discrete = [], []
+    for eq in flat.equations:
+        target = _discrete_target(eq, kinds)
+        if target is not None:
+            discrete.append(target)
+        else:
+            equations.append(DaeEquation(_residual(eq), eq.text, eq.span, eq.origin))
+    initial = tuple(DaeEquation(_residual(eq), eq.text, eq.span, eq.origin)
+                    for eq in flat.initial_equations)
+    derivatives = _derivatives(equations, initial, flat.when_clauses, kinds)
+    exp = flat.experiment
+    experiment = Experiment(
+        start_time=exp.start_time if exp and exp.start_time is not None else 0.0,
+        stop_time=exp.stop_time if exp and exp.stop_time is not None else 1.0,
+        interval=exp.interval if exp else None,
+        tolerance=exp.tolerance if exp and exp.tolerance is not None else 1e-6)
+    return DAE(flat.name, variables, tuple(equations), initial, derivatives,
+               _parameter_order(variables), tuple(discrete), flat.when_clauses, flat.relations,
+               flat.samples, experiment, assertions=flat.assertions)
+
+
+def _dae_var(v) -> DaeVar:
+    kind = v.variability
+    if kind == "continuous" and v.top_input:
+        kind = "input"
+    fixed = v.fixed if v.fixed is not None else kind in ("parameter", "constant")
+    return DaeVar(v.name, v.symbol, kind, v.type, _number(v.start), fixed, _number(v.nominal),
+                  v.state_select, v.unit, _number(v.min), _number(v.max), v.binding,
+                  v.description, v.span)
+
+
+def _number(x):
+    if x is None or isinstance(x, (int, float)):
+        return x
+    if isinstance(x, sympy.Basic) and x.is_number:
+        try:
+            return float(x)
+        except TypeError:
+            return bool(x)
+    return x
+
+
+def _residual(eq):
+    return sympy.sympify(eq.lhs - eq.rhs)
+
+
+def _discrete_target(eq, kinds):
+    """(symbol, expr, span) when the equation defines a discrete variable, else None."""
+    for a, b in ((eq.lhs, eq.rhs), (eq.rhs, eq.lhs)):
+        if isinstance(a, sympy.Symbol) and kinds.get(a) == "discrete":
+            return (a, b, eq.span)
+    return None
+
+
+def _derivatives(equations, initial, whens, kinds) -> dict:
+    found = {}
+    symbols = set()
+    for eq in list(equations) + list(initial):
+        symbols |= eq.residual.free_symbols
+    by_name = {s.name: s for s in kinds}
+    for s in symbols:
+        if s.name.startswith("der(") and s.name.endswith(")"):
+            base = by_name.get(s.name[4:-1])
+            if base is not None:
+                found[base] = s
+    return dict(sorted(found.items(), key=lambda kv: kv[0].name))
+
+
+def _parameter_order(variables) -> tuple:
+    params = {v.symbol: v for v in variables if v.kind in ("parameter", "constant")}
+    order, seen = [], set()
+
+    def visit(sym, stack=()):
+        if sym in seen:
+            return
+        binding = params[sym].binding
+        deps = getattr(binding, "free_symbols", set()) & params.keys()
+        for d in sorted(deps, key=lambda s: s.name):
+            if d in stack:
+                from pshev_dsl.diagnostics import StructureError
+                raise StructureError(f"parameter '{d}' depends on itself through "
+                                     f"{' -> '.join(str(s) for s in stack)}", params[d].span)
+            visit(d, stack + (sym,))
+        seen.add(sym)
+        order.append(sym)
+
+    for sym in params:
+        visit(sym)
+    return tuple(order)

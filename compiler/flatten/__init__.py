@@ -1,0 +1,154 @@
+"""Instantiation and flattening: a class on the library path to a `FlatModel` (stage 2).
+
+    flatten(library, "Examples.First") -> FlatModel
+
+Steps: resolve the class; build the instance tree (extends, modifiers, arrays, conditional
+components); translate equations, algorithms and when-clauses; close the connection sets;
+collect every scalar variable with its evaluated attributes.
+"""
+from __future__ import annotations
+
+import sympy
+
+from pshev_dsl import ast
+from pshev_dsl.diagnostics import ModifierError, NameLookupError, TypeMismatchError
+
+from .connections import connection_equations
+from .context import STATE_SELECT, Flattener
+from .equations import EquationBuilder, source_text
+from .flatmodel import FlatEquation, FlatModel, FlatVar
+from .instance import Env, Node
+from .modification import EMPTY
+from .scope import Registry, top_scope
+
+SIMULATABLE = ("model", "block", "class")
+
+
+def flatten(library, qualname: str, span=None) -> FlatModel:
+    """Instantiate `qualname` and return its flat model."""
+    scope = top_scope(Registry(library), qualname, span)
+    _check_simulatable(scope, qualname, span)
+    ctx = Flattener(scope.library)
+    root = Node("", None, scope, None, EMPTY, ast.Prefixes(), None, ctx=ctx)
+    structured, scalars = _instantiate(root)
+    builder = EquationBuilder(ctx)
+    for node in structured:
+        if node.scope.kind not in ("connector", "record", "type"):
+            builder.node_sections(node)
+    flows = [n for n in scalars if n.prefixes.flow]
+    equations = builder.equations + connection_equations(builder.connections, flows)
+    when_targets = {a[1] for w in builder.whens for _, acts in w.branches for a in acts
+                    if a[0] == "assign"}
+    variables, binding_eqs = [], []
+    for node in scalars:
+        var, eq = _flat_var(ctx, node, root, when_targets)
+        variables.append(var)
+        if eq is not None:
+            binding_eqs.append(eq)
+    return FlatModel(qualname, tuple(variables), tuple(binding_eqs + equations),
+                     tuple(builder.initial), tuple(builder.whens),
+                     tuple(ctx.relations.values()), tuple(ctx.samples.values()),
+                     tuple(builder.assertions), ast.experiment_of(scope.cls), scope.cls.span)
+
+
+def _check_simulatable(scope, qualname, span):
+    if scope.kind not in SIMULATABLE:
+        raise NameLookupError(f"'{qualname}' is a {scope.kind}; choose a model or block to "
+                              "flatten", span or scope.cls.span)
+    if scope.cls.partial:
+        raise NameLookupError(f"'{qualname}' is partial and cannot be instantiated",
+                              span or scope.cls.span)
+
+
+def _instantiate(root: Node):
+    """Create every instance; return the structured nodes and the scalar variables in order."""
+    structured, scalars = [], []
+
+    def visit(node):
+        if node.is_array:
+            for el in node.elements.ravel():
+                visit(el)
+        elif node.builtin is not None:
+            scalars.append(node)
+        else:
+            structured.append(node)
+            for child in node.all_children():
+                visit(child)
+
+    visit(root)
+    return structured, scalars
+
+
+def _flat_var(ctx: Flattener, node: Node, root: Node, when_targets: set):
+    variability = ctx.variability(node)
+    if variability == "continuous" and node.symbol in when_targets:
+        variability = "discrete"
+    attrs = {k: _attribute(ctx, node, k) for k in node.mod.subs}
+    binding, eq = None, None
+    if node.mod.value is not None:
+        value = ctx.binding_value(node, node.mod.value)
+        if isinstance(value, str) or hasattr(value, "shape"):
+            raise TypeMismatchError(f"the binding of '{node.path}' does not fit a scalar "
+                                    f"{node.builtin}", getattr(node.mod.value.expr, "span", None))
+        if variability in ("parameter", "constant"):
+            binding = value
+        else:
+            span = getattr(node.mod.value.expr, "span", None) or _span(node)
+            eq = FlatEquation(node.symbol, value,
+                              f"{node.path} = {source_text(span)}", node.parent.path
+                              if node.parent else "", span)
+    elif variability in ("parameter", "constant") and node.builtin != "String":
+        if attrs.get("start") is None:
+            raise ModifierError(f"parameter '{node.path}' has no value: give it one with a "
+                                "binding or a modifier", _span(node))
+        binding = attrs["start"]
+    return FlatVar(
+        name=node.path, symbol=node.symbol, type=node.builtin, variability=variability,
+        causality=node.prefixes.causality, flow=node.prefixes.flow,
+        start=attrs.get("start"), fixed=_fixed(ctx, node),
+        nominal=attrs.get("nominal"), min=attrs.get("min"), max=attrs.get("max"),
+        unit=attrs.get("unit") or "", state_select=_state_select(attrs.get("stateSelect"), node),
+        binding=binding, structural=node.symbol in ctx.structural,
+        top_input=(node.prefixes.causality == "input" and node.parent is root and eq is None
+                   and binding is None),
+        description=node.decl.description if node.decl is not None else "",
+        span=_span(node)), eq
+
+
+STRUCTURAL_ATTRIBUTES = ("stateSelect", "unit", "quantity", "displayUnit")
+
+
+def _attribute(ctx, node, name):
+    sub = node.mod.subs[name]
+    if sub.value is None or name == "fixed":
+        return None
+    value = ctx.binding_value(node, sub.value)
+    if name in STRUCTURAL_ATTRIBUTES:
+        return ctx.to_python(value, sub.value.expr)
+    return value
+
+
+def _fixed(ctx, node):
+    sub = node.mod.subs.get("fixed")
+    if sub is None or sub.value is None:
+        return None
+    v = ctx.to_python(ctx.binding_value(node, sub.value), sub.value.expr)
+    if not isinstance(v, bool):
+        raise TypeMismatchError(f"'fixed' of '{node.path}' must be a Boolean", sub.span)
+    return v
+
+
+def _state_select(value, node):
+    if value is None:
+        return "default"
+    if value not in STATE_SELECT:
+        raise TypeMismatchError(f"stateSelect of '{node.path}' must be StateSelect.never, "
+                                ".avoid, .default, .prefer or .always", None)
+    return value
+
+
+def _span(node):
+    return node.decl.span if node.decl is not None else None
+
+
+__all__ = ["flatten", "FlatModel", "FlatVar", "FlatEquation", "Env", "sympy"]

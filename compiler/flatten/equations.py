@@ -1,0 +1,260 @@
+"""Equation sections to flat equations: scalarized `=`, `for` unrolled, `if` resolved or
+turned into conditional residuals, `when` into WhenClauses, `connect` recorded for the
+connection sets, algorithms executed symbolically."""
+from __future__ import annotations
+
+import numpy as np
+import sympy
+
+from pshev_dsl import ast
+from pshev_dsl.diagnostics import ArraySizeError, PshevError, TypeMismatchError, source_line
+
+from compiler.dae import WhenClause
+
+from .expressions import is_array
+from .flatmodel import FlatEquation
+from .functions import Executor
+from .instance import Env, contents
+
+
+def source_text(span) -> str:
+    """The text a span covers (single line), for messages."""
+    if span is None:
+        return ""
+    line = source_line(span)
+    if line is None:
+        return ""
+    if span.end_line == span.line and span.end_col > span.col:
+        return line[span.col - 1:span.end_col - 1].strip()
+    return line[span.col - 1:].strip().rstrip(";")
+
+
+class EquationBuilder:
+    def __init__(self, ctx):
+        self.ctx = ctx
+        self.ev = ctx.evaluator.ev
+        self.equations: list = []
+        self.initial: list = []
+        self.whens: list = []
+        self.assertions: list = []
+        self.connections: list = []  # (nodes_a, nodes_b, level node, span)
+
+    # ------------------------------------------------------------------ sections
+    def node_sections(self, node) -> None:
+        c = contents(node.scope)
+        for eq, lex in c.equations:
+            self.equation(eq, Env(node, lex), self.equations, False)
+        for eq, lex in c.initial_equations:
+            self.equation(eq, Env(node, lex), self.initial, True)
+        for alg, lex in c.algorithms:
+            self.algorithm(alg, Env(node, lex))
+
+    def equation(self, eq, env: Env, out: list, initial: bool) -> None:
+        getattr(self, "_" + type(eq).__name__)(eq, env, out, initial)
+
+    def _EqSimple(self, eq, env, out, initial):
+        lhs, rhs = self.ev(eq.lhs, env), self.ev(eq.rhs, env)
+        text = source_text(eq.span)
+        for l, r, suffix in _pairs(lhs, rhs, eq):
+            out.append(FlatEquation(l, r, text + suffix, env.node.path, eq.span))
+
+    def _EqConnect(self, eq, env, out, initial):
+        if initial:
+            raise TypeMismatchError("connect() is not allowed in an initial equation section",
+                                    eq.span)
+        a = self.ctx.resolve_nodes(eq.a, env)
+        b = self.ctx.resolve_nodes(eq.b, env)
+        if a is None or b is None:
+            return  # a conditional connector that is not present: the connection is dropped
+        self.connections.append((a, b, env.node, eq))
+
+    def _EqFor(self, eq, env, out, initial):
+        (name, rng), *rest = eq.indices
+        if rng is None:
+            raise TypeMismatchError(f"for-loop over '{name}' needs an explicit range "
+                                    "('for i in 1:n loop')", eq.span)
+        values = self.ev(rng, env)
+        if not is_array(values):
+            values = np.array([values], dtype=object)
+        for v in values:
+            sub = env.with_loop(name, v)
+            body = eq.body if not rest else (ast.EqFor(tuple(rest), eq.body, eq.span),)
+            for e in body:
+                self.equation(e, sub, out, initial)
+
+    def _EqIf(self, eq, env, out, initial):
+        branches = []
+        for cond, body in eq.branches:
+            c = self.ev(cond, env)
+            if self._known(c, cond):
+                if self.ctx.to_python(c, cond):
+                    branches.append((sympy.true, body))
+                    break
+                continue
+            branches.append((c, body))
+        else:
+            branches.append((sympy.true, eq.else_))
+        if len(branches) == 1 or branches[0][0] is sympy.true:
+            for e in branches[0][1]:
+                self.equation(e, env, out, initial)
+            return
+        self._conditional(branches, env, out, initial, eq)
+
+    def _known(self, c, cond) -> bool:
+        if c in (sympy.true, sympy.false):
+            return True
+        syms = getattr(c, "free_symbols", None)
+        return syms is not None and all(self.ctx.is_parameter(s) for s in syms)
+
+    def _conditional(self, branches, env, out, initial, eq):
+        """An if-equation with run-time conditions: one residual per equation position."""
+        collected = []
+        for cond, body in branches:
+            tmp: list = []
+            for e in body:
+                if isinstance(e, (ast.EqConnect, ast.EqWhen)):
+                    raise TypeMismatchError("connect() and when are not allowed in an "
+                                            "if-equation whose condition changes at run time", e.span)
+                self.equation(e, env, tmp, initial)
+            collected.append((cond, tmp))
+        counts = {len(t) for _, t in collected}
+        if len(counts) != 1:
+            detail = ", ".join(str(len(t)) for _, t in collected)
+            raise TypeMismatchError("the branches of an if-equation with a run-time condition "
+                                    f"must have the same number of equations (they have {detail})",
+                                    eq.span)
+        text = source_text(eq.span)
+        for k in range(counts.pop()):
+            pieces = [(t[k].lhs - t[k].rhs, c) for c, t in collected]
+            out.append(FlatEquation(sympy.Piecewise(*pieces), sympy.Integer(0),
+                                    text or "if-equation", env.node.path, eq.span))
+
+    def _EqWhen(self, eq, env, out, initial):
+        if initial:
+            raise TypeMismatchError("when is not allowed in an initial equation section", eq.span)
+        branches = []
+        for cond, body in eq.branches:
+            actions: list = []
+            for e in body:
+                self._when_action(e, env, actions)
+            branches.append((_condition(self.ev(cond, env)), tuple(actions)))
+        self.whens.append(WhenClause(tuple(branches), eq.span))
+
+    def _when_action(self, e, env, actions):
+        if isinstance(e, ast.EqSimple):
+            target = self.ev(e.lhs, env)
+            value = self.ev(e.rhs, env)
+            for t, v, _ in _pairs(target, value, e):
+                if not isinstance(t, sympy.Symbol) or t not in self.ctx.node_of:
+                    raise TypeMismatchError("the left side of an equation in a when-clause must "
+                                            "be a variable", e.span)
+                actions.append(("assign", t, v))
+        elif isinstance(e, ast.EqCall):
+            actions.extend(self._call_action(e.call, env))
+        elif isinstance(e, ast.EqFor):
+            (name, rng), *rest = e.indices
+            for v in self.ev(rng, env):
+                body = e.body if not rest else (ast.EqFor(tuple(rest), e.body, e.span),)
+                for x in body:
+                    self._when_action(x, env.with_loop(name, v), actions)
+        elif isinstance(e, ast.EqIf):
+            self._when_if(e, env, actions)
+        else:
+            raise TypeMismatchError(f"{type(e).__name__[2:].lower()} is not allowed inside when",
+                                    e.span)
+
+    def _when_if(self, e, env, actions):
+        branch_actions = []
+        for cond, body in e.branches:
+            acts: list = []
+            for x in body:
+                self._when_action(x, env, acts)
+            branch_actions.append((self.ev(cond, env), acts))
+        acts = []
+        for x in e.else_:
+            self._when_action(x, env, acts)
+        branch_actions.append((sympy.true, acts))
+        targets = {a[1] for _, acts in branch_actions for a in acts if a[0] == "assign"}
+        from compiler.dae import pre_symbol
+        for t in targets:
+            pieces = []
+            for c, acts in branch_actions:
+                val = next((a[2] for a in acts if a[0] == "assign" and a[1] == t), pre_symbol(t))
+                pieces.append((val, c))
+            actions.append(("assign", t, sympy.Piecewise(*pieces)))
+
+    def _call_action(self, call, env):
+        name = call.func.dotted
+        if name == "reinit":
+            target = self.ev(call.args[0], env)
+            if not isinstance(target, sympy.Symbol) or not self.ctx.is_continuous(target):
+                raise TypeMismatchError("reinit() needs a continuous variable as its first "
+                                        "argument", call.span)
+            return [("reinit", target, self.ev(call.args[1], env))]
+        if name == "assert":
+            msg = self.ev(call.args[1], env) if len(call.args) > 1 else "assertion failed"
+            return [("assert", self.ev(call.args[0], env), msg)]
+        if name == "terminate":
+            return [("terminate", self.ev(call.args[0], env) if call.args else "terminated")]
+        raise TypeMismatchError(f"'{name}(...)' cannot be used as an equation", call.span)
+
+    def _EqCall(self, eq, env, out, initial):
+        name = eq.call.func.dotted
+        if name == "assert":
+            msg = self.ev(eq.call.args[1], env) if len(eq.call.args) > 1 else "assertion failed"
+            self.assertions.append((self.ev(eq.call.args[0], env), msg, eq.span))
+            return
+        if name in ("reinit", "terminate"):
+            raise TypeMismatchError(f"{name}() is only allowed inside a when-clause", eq.span)
+        raise TypeMismatchError(f"'{name}(...)' cannot be used as an equation", eq.span)
+
+    # ------------------------------------------------------------------ algorithms
+    def algorithm(self, alg: ast.Algorithm, env: Env) -> None:
+        plain = [s for s in alg.statements if not isinstance(s, ast.StWhen)]
+        for st in alg.statements:
+            if isinstance(st, ast.StWhen):
+                self._when_statement(st, env)
+        if not plain:
+            return
+        ex = Executor(self.ctx, env, "model")
+        ex.run(plain)
+        out = self.initial if alg.initial else self.equations
+        for target, value in ex.values.items():
+            out.append(FlatEquation(target, value, f"{target} := ... (algorithm)",
+                                    env.node.path, alg.span))
+        self.assertions.extend(ex.asserts)
+
+    def _when_statement(self, st: ast.StWhen, env: Env) -> None:
+        branches = []
+        for cond, body in st.branches:
+            ex = Executor(self.ctx, env, "model")
+            ex.run(body)
+            actions = [("assign", k, v) for k, v in ex.values.items()]
+            actions += [("reinit", k, v) for k, v in ex.reinits]
+            actions += [("assert", c, m) for c, m, _ in ex.asserts]
+            branches.append((_condition(self.ev(cond, env)), tuple(actions)))
+        self.whens.append(WhenClause(tuple(branches), st.span))
+
+
+def _condition(c):
+    if is_array(c):
+        return sympy.Or(*c.ravel())
+    return c
+
+
+def _pairs(lhs, rhs, eq):
+    """Scalar (lhs, rhs, suffix) pairs of an equation whose sides may be arrays."""
+    if isinstance(lhs, str) or isinstance(rhs, str):
+        raise TypeMismatchError("String equations are not supported", eq.span)
+    if is_array(lhs) or is_array(rhs):
+        ls = lhs.shape if is_array(lhs) else ()
+        rs = rhs.shape if is_array(rhs) else ()
+        if ls != rs:
+            raise ArraySizeError(f"the left side has size {list(ls)} but the right side has "
+                                 f"size {list(rs)}", eq.span)
+        return [(lhs[i], rhs[i], f"  [{','.join(str(k + 1) for k in i)}]")
+                for i in np.ndindex(ls)]
+    return [(lhs, rhs, "")]
+
+
+__all__ = ["EquationBuilder", "source_text", "PshevError"]

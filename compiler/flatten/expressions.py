@@ -1,0 +1,417 @@
+"""AST expressions to sympy: names to flat symbols, arrays as numpy object arrays, built-ins.
+
+`Evaluator.ev(expr, env)` returns a sympy expression, a Python str (String values), or a numpy
+object array of those (arrays of any rank). Relations outside `noEvent`/`smooth` become relation
+symbols registered with the flattening context, so that events can be generated for them.
+"""
+from __future__ import annotations
+
+import math
+import operator
+
+import numpy as np
+import sympy
+
+from pshev_dsl import ast
+from pshev_dsl.diagnostics import ArraySizeError, NameLookupError, TypeMismatchError
+
+from compiler.dae import TIME, der_symbol, pre_symbol
+
+from . import builtins as bi
+
+RELATIONS = {"<": sympy.Lt, "<=": sympy.Le, ">": sympy.Gt, ">=": sympy.Ge}
+EQUALITIES = {"==": sympy.Eq, "<>": sympy.Ne}
+STATE_SELECT = ("never", "avoid", "default", "prefer", "always")
+
+
+def is_array(v) -> bool:
+    return isinstance(v, np.ndarray)
+
+
+def elementwise(f, a, b):
+    if is_array(a) or is_array(b):
+        if is_array(a) and is_array(b) and a.shape != b.shape:
+            raise ValueError(f"array sizes {list(a.shape)} and {list(b.shape)} differ")
+        return np.vectorize(f, otypes=[object])(a, b)
+    return f(a, b)
+
+
+def to_sympy_number(value):
+    if isinstance(value, bool):
+        return sympy.true if value else sympy.false
+    if isinstance(value, int):
+        return sympy.Integer(value)
+    return sympy.Float(value)
+
+
+class Evaluator:
+    """Translates expressions in an environment; `ctx` is the flattening context."""
+
+    def __init__(self, ctx):
+        self.ctx = ctx
+        self.no_event = 0
+
+    # ------------------------------------------------------------------ dispatch
+    def ev(self, e, env):
+        method = getattr(self, "_" + type(e).__name__)
+        return method(e, env)
+
+    def _Number(self, e, env):
+        return to_sympy_number(e.value)
+
+    def _String(self, e, env):
+        return e.value
+
+    def _Boolean(self, e, env):
+        return sympy.true if e.value else sympy.false
+
+    def _ArrayLit(self, e, env):
+        items = [self.ev(x, env) for x in e.elements]
+        return _stack(items, e.span)
+
+    def _MatrixLit(self, e, env):
+        rows = []
+        for row in e.rows:
+            parts = [_as_2d(self.ev(x, env)) for x in row]
+            rows.append(np.concatenate(parts, axis=1))
+        try:
+            return np.concatenate(rows, axis=0)
+        except ValueError:
+            raise ArraySizeError("matrix rows have different numbers of columns", e.span) from None
+
+    def _Range(self, e, env):
+        start = self.ctx.structural_value(e.start, env)
+        step = self.ctx.structural_value(e.step, env) if e.step is not None else 1
+        stop = self.ctx.structural_value(e.stop, env)
+        values = []
+        v = start
+        while (step > 0 and v <= stop + 1e-12) or (step < 0 and v >= stop - 1e-12):
+            values.append(v)
+            v += step
+        arr = np.empty(len(values), dtype=object)
+        arr[:] = [to_sympy_number(x) for x in values]
+        return arr
+
+    def _Comprehension(self, e, env):
+        (name, rng), *rest = e.indices
+        values = self.ev(rng, env)
+        items = []
+        for v in values:
+            sub = env.with_loop(name, v)
+            inner = e.expr if not rest else ast.Comprehension(e.expr, tuple(rest), e.span)
+            items.append(self.ev(inner, sub))
+        return _stack(items, e.span)
+
+    def _UnaryOp(self, e, env):
+        v = self.ev(e.operand, env)
+        if e.op == "-":
+            return -v if not is_array(v) else np.vectorize(operator.neg, otypes=[object])(v)
+        if e.op == "+":
+            return v
+        return _logical_not(v)
+
+    def _BinaryOp(self, e, env):
+        a, b = self.ev(e.left, env), self.ev(e.right, env)
+        try:
+            return self._binary(e.op, a, b, e)
+        except ValueError as err:
+            raise ArraySizeError(f"{err} in '{e.op}'", e.span) from None
+        except TypeError as err:
+            raise TypeMismatchError(f"operands of '{e.op}' do not fit: {err}", e.span) from None
+
+    def _binary(self, op, a, b, e):
+        if op in ("+", "-", ".+", ".-"):
+            if isinstance(a, str) or isinstance(b, str):
+                return str(a) + str(b)
+            f = operator.add if op in ("+", ".+") else operator.sub
+            return elementwise(f, a, b)
+        if op == "*":
+            if is_array(a) and is_array(b):
+                return _matmul(a, b)
+            return elementwise(operator.mul, a, b)
+        if op in (".*",):
+            return elementwise(operator.mul, a, b)
+        if op in ("/", "./"):
+            return elementwise(_divide, a, b)
+        if op in ("^", ".^"):
+            return elementwise(_power, a, b)
+        if op in RELATIONS:
+            return elementwise(lambda x, y: self.relation(op, x, y, e), a, b)
+        if op in EQUALITIES:
+            return elementwise(lambda x, y: _equality(op, x, y), a, b)
+        if op == "and":
+            return elementwise(lambda x, y: sympy.And(_boolean(x), _boolean(y)), a, b)
+        if op == "or":
+            return elementwise(lambda x, y: sympy.Or(_boolean(x), _boolean(y)), a, b)
+        raise TypeMismatchError(f"unknown operator '{op}'", e.span)
+
+    def relation(self, op, x, y, e):
+        rel = RELATIONS[op](x, y)
+        if rel in (sympy.true, sympy.false) or self.no_event:
+            return rel
+        if all(self.ctx.is_parameter(s) for s in rel.free_symbols):
+            return rel  # parameters and constants only: no events needed
+        return self.ctx.relation_symbol(rel, e.span)
+
+    def _IfExpr(self, e, env):
+        pieces = []
+        for cond, val in e.branches:
+            c = _boolean(self.ev(cond, env))
+            if c is sympy.false:
+                continue
+            v = self.ev(val, env)
+            if c is sympy.true:
+                if not pieces:
+                    return v
+                pieces.append((v, sympy.true))
+                break
+            pieces.append((v, c))
+        else:
+            pieces.append((self.ev(e.else_, env), sympy.true))
+        if len(pieces) == 1:
+            return pieces[0][0]
+        return _piecewise(pieces, e.span)
+
+    def _ComponentRef(self, e, env):
+        return self.ctx.reference(e, env)
+
+    def _Colon(self, e, env):
+        raise TypeMismatchError("':' is only allowed as a subscript", e.span)
+
+    def _End(self, e, env):
+        raise TypeMismatchError("'end' is only allowed in a subscript", e.span)
+
+    # ------------------------------------------------------------------ calls
+    def _Call(self, e, env):
+        name = e.func.dotted
+        special = getattr(self, "_call_" + name, None)
+        if special is not None and not self.ctx.is_user_function(e.func, env):
+            return special(e, env)
+        if name in bi.MATH and not self.ctx.is_user_function(e.func, env):
+            args = [self.ev(a, env) for a in e.args]
+            return bi.apply_math(name, args, e.span)
+        return self.ctx.call_function(e, env, [self.ev(a, env) for a in e.args],
+                                      {k: self.ev(v, env) for k, v in e.kwargs})
+
+    def _call_der(self, e, env):
+        _arity(e, 1)
+        v = self.ev(e.args[0], env)
+        if is_array(v):
+            return np.vectorize(self.derivative, otypes=[object])(v)
+        return self.derivative(v)
+
+    def derivative(self, v):
+        if isinstance(v, sympy.Symbol):
+            return der_symbol(v) if self.ctx.is_continuous(v) else sympy.Integer(0)
+        total = sympy.diff(v, TIME)
+        for s in v.free_symbols:
+            if self.ctx.is_continuous(s):
+                total += sympy.diff(v, s) * der_symbol(s)
+        return total
+
+    def _call_pre(self, e, env):
+        _arity(e, 1)
+        v = self.ev(e.args[0], env)
+        return _map(lambda s: pre_symbol(s) if isinstance(s, sympy.Symbol) else s, v)
+
+    def _call_edge(self, e, env):
+        _arity(e, 1)
+        v = self.ev(e.args[0], env)
+        return _map(lambda s: sympy.And(s, sympy.Not(pre_symbol(s))), v)
+
+    def _call_change(self, e, env):
+        _arity(e, 1)
+        v = self.ev(e.args[0], env)
+        return _map(lambda s: sympy.Ne(s, pre_symbol(s)), v)
+
+    def _call_initial(self, e, env):
+        _arity(e, 0)
+        return sympy.Symbol("initial()")
+
+    def _call_terminal(self, e, env):
+        _arity(e, 0)
+        return sympy.Symbol("terminal()")
+
+    def _call_sample(self, e, env):
+        _arity(e, 2)
+        start, interval = (self.ev(a, env) for a in e.args)
+        return self.ctx.sample_symbol(start, interval, e.span)
+
+    def _call_noEvent(self, e, env):
+        _arity(e, 1)
+        self.no_event += 1
+        try:
+            return self.ev(e.args[0], env)
+        finally:
+            self.no_event -= 1
+
+    def _call_smooth(self, e, env):
+        _arity(e, 2)
+        self.no_event += 1
+        try:
+            return self.ev(e.args[1], env)
+        finally:
+            self.no_event -= 1
+
+    def _call_size(self, e, env):
+        v = self.ev(e.args[0], env)
+        shape = v.shape if is_array(v) else ()
+        if len(e.args) == 2:
+            k = self.ctx.structural_int(e.args[1], env)
+            if not 1 <= k <= len(shape):
+                raise ArraySizeError(f"size(..., {k}) of an array with {len(shape)} dimensions",
+                                     e.span)
+            return sympy.Integer(shape[k - 1])
+        return _stack([sympy.Integer(s) for s in shape], e.span)
+
+    def _call_sum(self, e, env):
+        v = self.ev(e.args[0], env)
+        return sympy.Add(*v.ravel()) if is_array(v) else v
+
+    def _call_product(self, e, env):
+        v = self.ev(e.args[0], env)
+        return sympy.Mul(*v.ravel()) if is_array(v) else v
+
+    def _call_min(self, e, env):
+        return self._minmax(e, env, sympy.Min)
+
+    def _call_max(self, e, env):
+        return self._minmax(e, env, sympy.Max)
+
+    def _minmax(self, e, env, f):
+        vals = [self.ev(a, env) for a in e.args]
+        if len(vals) == 1 and is_array(vals[0]):
+            return f(*vals[0].ravel())
+        return elementwise(f, *vals) if len(vals) == 2 else f(*vals)
+
+    def _call_fill(self, e, env):
+        v = self.ev(e.args[0], env)
+        dims = [self.ctx.structural_int(a, env) for a in e.args[1:]]
+        arr = np.empty(dims, dtype=object)
+        arr.fill(v)
+        return arr
+
+    def _call_zeros(self, e, env):
+        return self._call_fill(ast.Call(e.func, (ast.Number(0),) + e.args, (), e.span), env)
+
+    def _call_ones(self, e, env):
+        return self._call_fill(ast.Call(e.func, (ast.Number(1),) + e.args, (), e.span), env)
+
+    def _call_identity(self, e, env):
+        n = self.ctx.structural_int(e.args[0], env)
+        arr = np.empty((n, n), dtype=object)
+        for i in range(n):
+            for j in range(n):
+                arr[i, j] = sympy.Integer(int(i == j))
+        return arr
+
+    def _call_transpose(self, e, env):
+        return self.ev(e.args[0], env).T
+
+    def _call_vector(self, e, env):
+        v = self.ev(e.args[0], env)
+        return v.ravel() if is_array(v) else _stack([v], e.span)
+
+    def _call_scalar(self, e, env):
+        v = self.ev(e.args[0], env)
+        return v.ravel()[0] if is_array(v) else v
+
+    def _call_cat(self, e, env):
+        k = self.ctx.structural_int(e.args[0], env)
+        parts = [self.ev(a, env) for a in e.args[1:]]
+        return np.concatenate(parts, axis=k - 1)
+
+    def _call_String(self, e, env):
+        v = self.ev(e.args[0], env)
+        return str(v)
+
+    def _call_integer(self, e, env):
+        return sympy.floor(self.ev(e.args[0], env))
+
+
+# ---------------------------------------------------------------------- helpers
+def _arity(e: ast.Call, n: int) -> None:
+    if len(e.args) != n:
+        raise TypeMismatchError(f"'{e.func.dotted}' takes {n} argument{'s' * (n != 1)}, "
+                                f"{len(e.args)} given", e.span)
+
+
+def _map(f, v):
+    return np.vectorize(f, otypes=[object])(v) if is_array(v) else f(v)
+
+
+def _stack(items, span):
+    if not items:
+        return np.empty(0, dtype=object)
+    if any(is_array(x) for x in items):
+        shapes = {x.shape if is_array(x) else () for x in items}
+        if len(shapes) != 1:
+            raise ArraySizeError("array elements have different sizes", span)
+        return np.stack(items)
+    arr = np.empty(len(items), dtype=object)
+    arr[:] = items
+    return arr
+
+
+def _as_2d(v):
+    if not is_array(v):
+        arr = np.empty((1, 1), dtype=object)
+        arr[0, 0] = v
+        return arr
+    return v.reshape(1, -1) if v.ndim == 1 else v
+
+
+def _matmul(a, b):
+    if a.ndim == 1 and b.ndim == 1:
+        if a.shape != b.shape:
+            raise ValueError(f"vectors of sizes {a.shape[0]} and {b.shape[0]}")
+        return sympy.Add(*[x * y for x, y in zip(a, b)])
+    if a.shape[-1] != b.shape[0]:
+        raise ValueError(f"matrix sizes {list(a.shape)} and {list(b.shape)} do not agree")
+    return np.dot(a, b)
+
+
+def _divide(a, b):
+    return a / b
+
+
+def _power(a, b):
+    return a ** b
+
+
+def _equality(op, x, y):
+    if isinstance(x, str) or isinstance(y, str):
+        eq = str(x) == str(y)
+        return sympy.true if (eq == (op == "==")) else sympy.false
+    return EQUALITIES[op](x, y)
+
+
+def _boolean(v):
+    if isinstance(v, bool):
+        return sympy.true if v else sympy.false
+    if isinstance(v, (sympy.Integer, sympy.Float)) or v in (sympy.S.Zero, sympy.S.One):
+        raise TypeError("a number is not a Boolean")
+    return v
+
+
+def _logical_not(v):
+    return _map(lambda x: sympy.Not(_boolean(x)), v)
+
+
+def _piecewise(pieces, span):
+    if any(is_array(v) for v, _ in pieces):
+        shape = next(v.shape for v, _ in pieces if is_array(v))
+        out = np.empty(shape, dtype=object)
+        for idx in np.ndindex(shape):
+            out[idx] = sympy.Piecewise(*[((v[idx] if is_array(v) else v), c) for v, c in pieces])
+        return out
+    if all(v.is_Boolean if hasattr(v, "is_Boolean") else False for v, _ in pieces):
+        # a Boolean-valued if-expression: build it from logic so it stays a Boolean
+        expr = pieces[-1][0]
+        for v, c in reversed(pieces[:-1]):
+            expr = sympy.Or(sympy.And(c, v), sympy.And(sympy.Not(c), expr))
+        return expr
+    return sympy.Piecewise(*pieces)
+
+
+__all__ = ["Evaluator", "is_array", "to_sympy_number", "STATE_SELECT", "math"]

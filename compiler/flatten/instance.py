@@ -1,0 +1,238 @@
+"""The instance tree: components created from classes with their merged modifications.
+
+`Node` is one instance: a model/connector/record instance (with `scope`), a scalar of a
+built-in type (with `builtin`), or an array of either (with `elements`). Children are created
+on demand, so a structural parameter can be evaluated while the tree is still being built.
+`contents()` collects a class's components, equations and algorithms through `extends`.
+"""
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass, field, replace
+from typing import Optional
+
+import numpy as np
+
+from pshev_dsl import ast
+from pshev_dsl.diagnostics import ModifierError, NameLookupError
+
+from .modification import EMPTY, Mod, element_of, from_ast, merge
+from .scope import BUILTIN_TYPES, Scope, resolve_class
+
+BUILTIN_ATTRIBUTES = {
+    "Real": {"start", "fixed", "nominal", "min", "max", "unit", "quantity", "displayUnit",
+             "stateSelect", "unbounded"},
+    "Integer": {"start", "fixed", "min", "max", "quantity"},
+    "Boolean": {"start", "fixed", "quantity"},
+    "String": {"start", "quantity"},
+}
+
+
+@dataclass(frozen=True)
+class Env:
+    """Where an expression is evaluated: component names in `node`, class names in `lex`."""
+
+    node: "Node"
+    lex: Scope
+    loop: tuple = ()  # ((name, value), ...)
+    locals: Optional[dict] = None  # function and algorithm locals: name -> value
+
+    def with_loop(self, name: str, value) -> "Env":
+        return replace(self, loop=((name, value),) + self.loop)
+
+    def loop_value(self, name: str):
+        for n, v in self.loop:
+            if n == name:
+                return v
+        return None
+
+
+@dataclass(frozen=True)
+class Contents:
+    """A class's elements through extends. Each component comes with the extends
+    modifications that apply to it, outermost first: ((ast.Modification-like Mod builder), ...)."""
+
+    components: tuple  # ((ast.Component, lex Scope, ((ast.ElementModification, lex), ...)), ...)
+    equations: tuple  # ((eq, lex), ...)
+    initial_equations: tuple
+    algorithms: tuple  # ((ast.Algorithm, lex), ...)
+
+
+_CONTENTS: dict = {}
+
+
+def contents(scope: Scope) -> Contents:
+    """Components, equations and algorithms of a class, inherited ones included."""
+    key = id(scope)
+    hit = _CONTENTS.get(key)
+    if hit is not None and hit[0] is scope:
+        return hit[1]
+    comps, eqs, ieqs, algs = [], [], [], []
+    for el in scope.cls.elements:
+        if isinstance(el, ast.Extends) and el.name.dotted not in BUILTIN_TYPES:
+            _inherit(scope, el, comps, eqs, ieqs, algs)
+        elif isinstance(el, ast.Component):
+            comps.append((el, scope, ()))
+    eqs.extend((e, scope) for e in scope.cls.equations)
+    ieqs.extend((e, scope) for e in scope.cls.initial_equations)
+    algs.extend((a, scope) for a in scope.cls.algorithms)
+    result = Contents(tuple(comps), tuple(eqs), tuple(ieqs), tuple(algs))
+    _CONTENTS[key] = (scope, result)
+    return result
+
+
+def _inherit(scope: Scope, ext: ast.Extends, comps, eqs, ieqs, algs) -> None:
+    base = resolve_class(scope, ext.name)
+    if base.kind == "package" and scope.kind != "package":
+        raise NameLookupError(f"cannot extend package '{base.qualname}' in a {scope.kind}", ext.span)
+    inner = contents(base)
+    args = ext.modification.arguments if ext.modification else ()
+    names = {c.name for c, _, _ in inner.components}
+    for a in args:
+        if isinstance(a, ast.ElementModification) and a.name.split(".")[0] not in names:
+            raise ModifierError(f"'{base.qualname}' has no element '{a.name.split('.')[0]}' "
+                                "to modify", a.span)
+    for comp, lex, mods in inner.components:
+        mine = tuple((a, scope) for a in args
+                     if isinstance(a, ast.ElementModification) and a.name.split(".")[0] == comp.name)
+        comps.append((comp, lex, mine + mods))
+    eqs.extend(inner.equations)
+    ieqs.extend(inner.initial_equations)
+    algs.extend(inner.algorithms)
+
+
+@dataclass(eq=False)
+class Node:
+    path: str
+    parent: Optional["Node"]
+    scope: Optional[Scope] = None  # class of a structured instance
+    builtin: Optional[str] = None  # Real | Integer | Boolean | String
+    mod: Mod = EMPTY
+    prefixes: ast.Prefixes = ast.Prefixes()
+    decl: Optional[ast.Component] = None
+    elements: Optional[np.ndarray] = None  # array of Nodes for a component array
+    ctx: object = None
+    symbol: object = None  # the sympy Symbol of a scalar built-in instance
+    connector: bool = False  # an instance of a connector class (structured or short)
+    _children: dict = field(default_factory=dict)
+    _removed: set = field(default_factory=set)
+
+    @property
+    def is_array(self) -> bool:
+        return self.elements is not None
+
+    def child(self, name: str) -> Optional["Node"]:
+        """The component `name` of this instance (created on first use), None if absent."""
+        if name in self._children:
+            return self._children[name]
+        if name in self._removed or self.scope is None:
+            return None
+        for comp, lex, ext_mods in contents(self.scope).components:
+            if comp.name == name:
+                return self._make_child(comp, lex, ext_mods)
+        return None
+
+    def is_removed(self, name: str) -> bool:
+        self.child(name)
+        return name in self._removed
+
+    def all_children(self) -> list:
+        out = []
+        if self.scope is None:
+            return out
+        for comp, _, _ in contents(self.scope).components:
+            c = self.child(comp.name)
+            if c is not None:
+                out.append(c)
+        return out
+
+    def _make_child(self, comp: ast.Component, lex: Scope, ext_mods: tuple) -> Optional["Node"]:
+        env = Env(self, lex)
+        if comp.condition is not None and not self.ctx.structural_bool(comp.condition, env):
+            self._removed.add(comp.name)
+            return None
+        mod = self.mod.subs.get(comp.name, EMPTY)
+        for arg, ext_lex in ext_mods:
+            m = from_ast(ast.Modification((arg,)), Env(self, ext_lex))
+            mod = merge(mod, m.subs[_head(arg)], name=comp.name)
+        mod = merge(mod, from_ast(comp.modification, env, comp.prefixes.final), name=comp.name)
+        path = f"{self.path}.{comp.name}" if self.path else comp.name
+        node = self.ctx.new_node(path, self, comp, lex, mod)
+        self._children[comp.name] = node
+        return node
+
+
+def _head(arg: ast.ElementModification) -> str:
+    return arg.name.split(".")[0]
+
+
+def element_indices(dims: tuple):
+    """All 1-based index tuples of an array with these dimensions, row-major."""
+    return itertools.product(*(range(1, d + 1) for d in dims))
+
+
+@dataclass(frozen=True)
+class TypeInfo:
+    builtin: Optional[str]  # the built-in type at the end of a short-type chain, or None
+    scope: Optional[Scope]  # the class of a structured type
+    mod: Mod  # modifications accumulated along the chain
+    prefixes: ast.Prefixes
+    dims: tuple
+    connector: bool  # some class in the chain is a connector
+
+
+def type_chain(scope: Scope, ref: ast.ComponentRef, env_node: Node, ctx) -> TypeInfo:
+    """Follow short type definitions (`type T = Real(...)`) down to a built-in type."""
+    if ref.dotted in BUILTIN_TYPES:
+        return TypeInfo(ref.dotted, None, EMPTY, ast.Prefixes(), (), False)
+    if ref.dotted == "StateSelect":  # the built-in enumeration, values kept as strings
+        return TypeInfo("String", None, EMPTY, ast.Prefixes(), (), False)
+    cls = resolve_class(scope, ref)
+    mod, prefixes, dims, connector = EMPTY, ast.Prefixes(), (), False
+    while True:
+        connector = connector or cls.kind == "connector"
+        exts = [e for e in cls.cls.elements if isinstance(e, ast.Extends)]
+        comps = [e for e in cls.cls.elements if isinstance(e, ast.Component)]
+        if cls.cls.short_prefixes is not None:
+            prefixes = _join_prefixes(prefixes, cls.cls.short_prefixes)
+        if cls.cls.short_dims:
+            dims += tuple(ctx.structural_int(d, Env(env_node, cls)) for d in cls.cls.short_dims)
+        if len(exts) != 1 or comps or cls.cls.equations:
+            return TypeInfo(None, cls, mod, prefixes, dims, connector)
+        if exts[0].name.dotted in BUILTIN_TYPES:
+            mod = merge(mod, from_ast(exts[0].modification, Env(env_node, cls)))
+            return TypeInfo(exts[0].name.dotted, None, mod, prefixes, dims, connector)
+        base = resolve_class(cls, exts[0].name)
+        if cls.cls.short_prefixes is None and cls.kind != "type":
+            return TypeInfo(None, cls, mod, prefixes, dims, connector)
+        mod = merge(mod, from_ast(exts[0].modification, Env(env_node, cls)))
+        cls = base
+
+
+def _join_prefixes(a: ast.Prefixes, b: ast.Prefixes) -> ast.Prefixes:
+    return ast.Prefixes(variability=a.variability or b.variability,
+                        causality=a.causality or b.causality,
+                        flow=a.flow or b.flow, stream=a.stream or b.stream,
+                        final=a.final or b.final)
+
+
+def check_mod_names(node: Node) -> None:
+    """Every sub-modification must name an attribute or a component of the instance."""
+    if node.builtin is not None:
+        allowed = BUILTIN_ATTRIBUTES[node.builtin]
+        for k, sub in node.mod.subs.items():
+            if k not in allowed:
+                raise ModifierError(f"'{k}' is not an attribute of {node.builtin} "
+                                    f"(in the modification of '{node.path}')", sub.span)
+        return
+    if node.scope is None:
+        return
+    names = {c.name for c, _, _ in contents(node.scope).components}
+    for k, sub in node.mod.subs.items():
+        if k not in names:
+            raise ModifierError(f"'{node.scope.qualname}' has no component '{k}' (in the "
+                                f"modification of '{node.path}')", sub.span)
+
+
+def element_mod(mod: Mod, index: tuple) -> Mod:
+    return element_of(mod, index)

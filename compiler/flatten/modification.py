@@ -1,0 +1,90 @@
+"""Modifications: modifier trees, their merging by precedence, and splitting over arrays.
+
+A `Mod` is the merged modification of one element: a binding value (an AST expression with
+the environment it is evaluated in), sub-modifications by name, and `each`/`final` flags.
+Outer modifications win over inner ones; modifying a `final` element is an error.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Optional
+
+from pshev_dsl import ast
+from pshev_dsl.diagnostics import ModifierError, Span
+
+
+@dataclass(frozen=True)
+class Binding:
+    """An expression to evaluate in `env`; `index` selects one element of an array value."""
+
+    expr: object
+    env: object
+    index: tuple = ()
+    each: bool = False
+
+
+@dataclass(frozen=True)
+class Mod:
+    value: Optional[Binding] = None
+    subs: dict = field(default_factory=dict)  # name -> Mod
+    each: bool = False
+    final: bool = False
+    span: Optional[Span] = None
+
+
+EMPTY = Mod()
+
+
+def from_ast(modification: Optional[ast.Modification], env, final: bool = False) -> Mod:
+    """Build a Mod from a parsed modification evaluated in `env`."""
+    if modification is None:
+        return EMPTY
+    subs: dict = {}
+    for arg in modification.arguments:
+        if isinstance(arg, ast.Redeclaration):
+            raise ModifierError("'redeclare' is not supported by pshev yet", arg.span)
+        sub = from_ast(arg.modification, env, arg.final)
+        sub = replace(sub, each=arg.each or sub.each, final=arg.final or sub.final, span=arg.span)
+        _insert(subs, arg.name.split("."), sub, arg.span)
+    value = Binding(modification.value, env) if modification.value is not None else None
+    return Mod(value, subs, False, final, modification.span)
+
+
+def _insert(subs: dict, path: list, sub: Mod, span) -> None:
+    head = path[0]
+    if len(path) > 1:
+        inner = subs.get(head, EMPTY)
+        nested = dict(inner.subs)
+        _insert(nested, path[1:], sub, span)
+        subs[head] = replace(inner, subs=nested)
+        return
+    if head in subs:
+        subs[head] = merge(sub, subs[head], allow_final=True)
+    else:
+        subs[head] = sub
+
+
+def merge(outer: Mod, inner: Mod, allow_final: bool = False, name: str = "") -> Mod:
+    """Combine two modifications of the same element; `outer` takes precedence."""
+    if outer is EMPTY:
+        return inner
+    if inner is EMPTY:
+        return outer
+    if inner.final and not allow_final and (outer.value is not None or outer.subs):
+        raise ModifierError(f"cannot modify final element '{name}'", outer.span or inner.span)
+    subs = dict(inner.subs)
+    for k, v in outer.subs.items():
+        subs[k] = merge(v, subs[k], allow_final, f"{name}.{k}" if name else k) if k in subs else v
+    return Mod(outer.value if outer.value is not None else inner.value, subs,
+               outer.each or inner.each, outer.final or inner.final, outer.span or inner.span)
+
+
+def element_of(mod: Mod, index: tuple) -> Mod:
+    """The modification of one element of a component array (Modelica 7.2.5)."""
+    if mod is EMPTY:
+        return mod
+    value = mod.value
+    if value is not None and not (mod.each or value.each):
+        value = replace(value, index=value.index + index)
+    subs = {k: element_of(v, index) if not v.each else v for k, v in mod.subs.items()}
+    return Mod(value, subs, mod.each, mod.final, mod.span)

@@ -1,0 +1,142 @@
+"""Class scopes and lexical name lookup: which class a type name in the source denotes.
+
+A `Scope` is a class definition together with its enclosing scope, so that a name is looked up
+first among the class's own (and inherited) nested classes and imports, then outwards, and at
+the top on the library path. The library object only needs ``lookup(qualified_name)``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Optional
+
+from pshev_dsl import ast
+from pshev_dsl.diagnostics import NameLookupError, Span
+
+BUILTIN_TYPES = ("Real", "Integer", "Boolean", "String")
+
+
+@dataclass(eq=False)
+class Scope:
+    cls: ast.ClassDef
+    parent: Optional["Scope"]
+    qualname: str
+    library: object = field(repr=False, default=None)
+    _bases: Optional[list] = field(default=None, repr=False)
+
+    @property
+    def kind(self) -> str:
+        return self.cls.kind
+
+    def bases(self) -> list:
+        """The scopes of the classes this class extends (resolved once)."""
+        if self._bases is None:
+            self._bases = []  # guards against a base name that refers back into this class
+            self._bases = [resolve_class(self, e.name) for e in self.cls.elements
+                           if isinstance(e, ast.Extends) and e.name.dotted not in BUILTIN_TYPES]
+        return self._bases
+
+    def local_class(self, name: str) -> Optional["Scope"]:
+        """A nested class `name` declared here or inherited, else None."""
+        el = self.cls.element_named(name)
+        if isinstance(el, ast.ClassDef):
+            return self.library.scope(el, self, f"{self.qualname}.{name}")
+        lib = self.library.lookup(f"{self.qualname}.{name}")
+        if lib is not None:
+            return self.library.scope(lib, self, f"{self.qualname}.{name}")
+        for b in self.bases():
+            found = b.local_class(name)
+            if found is not None:
+                return found
+        return None
+
+    def imported(self, name: str) -> Optional[str]:
+        """The qualified name that an import of this class makes `name` stand for."""
+        for e in self.cls.elements:
+            if not isinstance(e, ast.Import):
+                continue
+            if e.alias == name:
+                return e.name
+            if e.wildcard and self.library.lookup(f"{e.name}.{name}") is not None:
+                return f"{e.name}.{name}"
+            if name in e.names:
+                return f"{e.name}.{name}"
+            if not e.alias and not e.wildcard and not e.names and e.name.split(".")[-1] == name:
+                return e.name
+        return None
+
+
+class Registry:
+    """The library seen by the flattener: class lookup plus one `Scope` per qualified name."""
+
+    def __init__(self, library):
+        self._library = library
+        self._scopes: dict = {}
+
+    def lookup(self, qualname: str):
+        return self._library.lookup(qualname)
+
+    def candidates(self, prefix: str):
+        cands = getattr(self._library, "candidates", None)
+        return cands(prefix) if cands else ()
+
+    def scope(self, cls: ast.ClassDef, parent: Optional[Scope], qualname: str) -> Scope:
+        s = self._scopes.get(qualname)
+        if s is None or s.cls is not cls:
+            s = self._scopes[qualname] = Scope(cls, parent, qualname, self)
+        return s
+
+
+def top_scope(library, qualname: str, span: Span | None = None) -> Scope:
+    """The scope of a class given by its fully qualified name, with its enclosing scopes."""
+    parts = qualname.split(".")
+    scope = None
+    for k in range(1, len(parts) + 1):
+        q = ".".join(parts[:k])
+        cls = library.lookup(q)
+        if cls is None:
+            raise NameLookupError(f"class '{q}' not found on the library path", span,
+                                  _hints(library, q))
+        scope = library.scope(cls, scope, q)
+    return scope
+
+
+def resolve_class(scope: Scope, ref: ast.ComponentRef) -> Scope:
+    """The class that the (possibly dotted) type name `ref` denotes, seen from `scope`."""
+    parts = [p.name for p in ref.parts]
+    found = _lookup_first(scope, parts[0], ref.global_)
+    if found is None:
+        raise NameLookupError(f"unknown class '{ref.dotted}'", ref.span,
+                              _hints(scope.library, ref.dotted))
+    for name in parts[1:]:
+        nxt = found.local_class(name)
+        if nxt is None:
+            raise NameLookupError(f"class '{found.qualname}' has no class '{name}'", ref.span)
+        found = nxt
+    return found
+
+
+def _lookup_first(scope: Scope, name: str, global_: bool) -> Optional[Scope]:
+    library = scope.library
+    s = None if global_ else scope
+    while s is not None:
+        local = s.local_class(name)
+        if local is not None:
+            return local
+        q = s.imported(name)
+        if q is not None:
+            return top_scope(library, q)
+        s = s.parent
+    if library.lookup(name) is not None:
+        return top_scope(library, name)
+    return None
+
+
+def _hints(library, name: str) -> tuple:
+    cands = getattr(library, "candidates", None)
+    if cands is None:
+        return ()
+    try:
+        near = list(cands(name))[:5]
+    except Exception:  # hints are a courtesy; never fail because of them
+        return ()
+    return (f"did you mean: {', '.join(near)}?",) if near else ()
