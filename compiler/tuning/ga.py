@@ -12,7 +12,8 @@ Mapping (docs/observer.md, "The search"):
 - Genes are the box coordinates in [0, 1]: kappa_1 on a log scale, l1 and l2 linear.
 - Constraints: a point that violates (51)/(58) ranks below every feasible point (Deb's rule,
   encoded as a penalty offset); selection is by rank, so only the order matters.
-- Optional polish: Nelder-Mead from the GA's best, on the same penalised objective and box.
+- Optional polish: from the GA's best, Nelder-Mead over L with kappa_1 set to its exact best
+  value for that L (see observer.best_kappa1), on the same penalised objective and box.
 """
 from __future__ import annotations
 
@@ -24,7 +25,7 @@ import numpy as np
 
 from pshev_dsl.diagnostics import UsageError
 
-from .observer import Box, Evaluation, ObserverProblem, evaluate, evaluate_batch
+from .observer import Box, Evaluation, ObserverProblem, best_kappa1, evaluate, evaluate_batch
 
 INFEASIBLE_OFFSET = 1e30
 
@@ -252,14 +253,30 @@ def _finish(problem, enc, islands, options, history, stop_reason) -> SearchResul
 
 
 def _polish(problem, enc, u0) -> tuple[np.ndarray, int]:
-    """Nelder-Mead on the penalised objective within the box; keeps u0 if not better."""
+    """Nelder-Mead over L with kappa_1 chosen exactly (observer.best_kappa1), in the box.
+
+    Keeps u0 when that is not better. Eliminating kappa_1 keeps the search off the wall of
+    the second LMI, where a plain simplex on (kappa_1, L) can stall.
+    """
     from scipy.optimize import minimize
 
-    def objective(u):
-        return float(penalised(problem, enc, u)[0])
+    def point(v):
+        u = enc.encode([[enc.box.kappa_1[0], 0.0, 0.0]])[0]
+        u[1:] = np.clip(v, 0.0, 1.0)
+        x = enc.decode(u)[0]
+        k1 = best_kappa1(problem, x[1:], enc.box.kappa_1)
+        if k1 is None:
+            return u
+        x[0] = k1
+        return enc.encode(x)[0]
 
-    res = minimize(objective, u0, method="Nelder-Mead", bounds=[(0.0, 1.0)] * 3,
+    def objective(v):
+        return float(penalised(problem, enc, point(v))[0])
+
+    res = minimize(objective, np.asarray(u0[1:], dtype=float), method="Nelder-Mead",
+                   bounds=[(0.0, 1.0)] * 2,
                    options={"xatol": 1e-13, "fatol": 1e-18, "maxiter": 4000, "maxfev": 8000})
-    if res.fun < objective(u0):
-        return np.clip(res.x, 0.0, 1.0), int(res.nfev)
+    u = point(res.x)
+    if float(penalised(problem, enc, u)[0]) < float(penalised(problem, enc, u0)[0]):
+        return u, int(res.nfev)
     return np.asarray(u0, dtype=float), int(res.nfev)

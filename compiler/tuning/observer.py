@@ -273,6 +273,28 @@ def evaluate_batch(problem: ObserverProblem, X: np.ndarray) -> tuple[np.ndarray,
     return fitness, violation
 
 
+def best_kappa1(problem: ObserverProblem, L, kappa1_range: tuple) -> float | None:
+    """The kappa_1 in range that minimises (60) for a fixed L while keeping (58) feasible.
+
+    bound (57) falls as 1/kappa_1 and e_lim (59) does not depend on kappa_1, so (60) is zero at
+    kappa_1* = ||omega||^2 |LH|^2 / (4 kappa_2 e_lim) and grows monotonically away from it; the
+    feasible kappa_1 for this L are those up to L*G - kappa_2 - |LH|^2 (Schur complement of the
+    second LMI). The answer is kappa_1* clipped to that interval, or None if it is empty.
+    """
+    L = np.asarray(L, dtype=float)
+    LG = float(L @ problem.G_)
+    a = L @ problem.H_
+    n2 = float(a @ a)
+    top = LG - problem.kappa_2 - n2
+    lo, hi = kappa1_range
+    hi = min(hi, top - 1e-12 * max(1.0, abs(LG)))
+    if LG <= 0 or hi < lo:
+        return None
+    e_lim = problem.omega_inf * abs(a.sum()) / LG
+    star = math.inf if e_lim == 0 else problem.omega_inf ** 2 * n2 / (4 * problem.kappa_2 * e_lim)
+    return float(min(max(star, lo), hi))
+
+
 # ---------------------------------------------------------------- the search box
 @dataclass(frozen=True)
 class Box:
