@@ -18,7 +18,7 @@ Mapping (docs/observer.md, "The search"):
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable, Optional
 
 import numpy as np
@@ -178,10 +178,12 @@ def tune(problem: ObserverProblem, box: Box, options: GAOptions = GAOptions(),
                for i in range(options.islands)]
     history = [_record(problem, enc, islands, 0)]
     stop_reason = "generations"
+    evaluations = 0
     for gen in range(1, options.generations + 1):
         clock.generation = gen - 1
         for ga in islands:
             ga.run()
+            evaluations += ga.num_fitness_evaluations  # pygad counts per run() call
         if options.islands > 1 and gen % options.migration_interval == 0:
             _migrate(problem, enc, islands, options.migration_fraction)
         history.append(_record(problem, enc, islands, gen))
@@ -190,7 +192,7 @@ def tune(problem: ObserverProblem, box: Box, options: GAOptions = GAOptions(),
         if _stalled(history, options):
             stop_reason = "stall"
             break
-    return _finish(problem, enc, islands, options, tuple(history), stop_reason)
+    return _finish(problem, enc, islands, options, tuple(history), stop_reason, evaluations)
 
 
 def _population(islands) -> np.ndarray:
@@ -230,7 +232,8 @@ def _migrate(problem, enc, islands, fraction) -> None:
         ga.population = new
 
 
-def _finish(problem, enc, islands, options, history, stop_reason) -> SearchResult:
+def _finish(problem, enc, islands, options, history, stop_reason,
+            evaluations) -> SearchResult:
     pop = _population(islands)
     scores = penalised(problem, enc, pop)
     best_u = pop[int(np.argmin(scores))]
@@ -240,7 +243,6 @@ def _finish(problem, enc, islands, options, history, stop_reason) -> SearchResul
                          notes=("widen the ranges of kappa_1, l1, l2, or raise the population "
                                 "size or the number of generations",))
     u = best_u
-    evaluations = sum(ga.num_fitness_evaluations for ga in islands)
     if options.polish:
         u, n_polish = _polish(problem, enc, best_u)
         evaluations += n_polish

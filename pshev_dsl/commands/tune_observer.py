@@ -129,7 +129,7 @@ class Report:
 
 
 def tune_and_report(params, args) -> Report:
-    from compiler.tuning.ga import GAOptions, tune
+    from compiler.tuning.ga import GAOptions
     from compiler.tuning.iss import iss_summary
     from compiler.tuning.observer import build_problem, feasible_box, replace_box
 
@@ -169,11 +169,9 @@ def _tune_with_progress(problem, box, options, quiet: bool):
 
 def _comparison(params, problem, box, options, result) -> str:
     from compiler.tuning.ga import tune
-    from compiler.tuning.observer import replace_box
+    from compiler.tuning.observer import build_problem, feasible_box, replace_box
     from compiler.tuning.paper import (PAPER_KAPPA_1, Column, format_table, implied_ring_inertia,
                                        paper_point_column, params_with_ring_inertia)
-
-    from compiler.tuning.observer import build_problem, feasible_box
 
     fixed = tune(problem, replace_box(box, kappa_1=(PAPER_KAPPA_1, PAPER_KAPPA_1)), options)
     I_R = implied_ring_inertia(params)
