@@ -1,0 +1,47 @@
+"""Structural analysis: from a `DAE` to a `CausalModel`, in named steps run in order.
+
+alias elimination (alias.py) -> balance check and matching (matching.py) -> Pantelides index
+reduction (pantelides.py) -> dummy-derivative state selection (dummy.py) -> BLT sorting
+(blt.py) -> solving and tearing of the blocks (tearing.py); initial equations (initial.py).
+"""
+from __future__ import annotations
+
+from compiler.dae import DAE
+from compiler.structure.alias import eliminate_aliases
+from compiler.structure.blt import sort_blocks
+from compiler.structure.causal import CausalModel
+from compiler.structure.dummy import StateSelection, select_states
+from compiler.structure.initial import initial_equations, start_of
+from compiler.structure.matching import check_balance, perfect_matching
+from compiler.structure.pantelides import reduce_index
+from compiler.structure.system import System
+from compiler.structure.tearing import solve_block
+
+__all__ = ["causalize", "causal_blocks"]
+
+
+def causalize(dae: DAE) -> CausalModel:
+    """Sort the DAE into blocks that compute every unknown from time, states and knowns."""
+    aliases = eliminate_aliases(dae)
+    check_balance(aliases.system, (len(dae.equations), len(dae.of_kind("continuous"))))
+    reduced = reduce_index(aliases.system)
+    selection = select_states(reduced, dae)
+    return CausalModel(
+        name=dae.name, dae=dae, states=selection.states, derivatives=selection.derivatives,
+        blocks=causal_blocks(reduced, selection), aliases=aliases.aliases,
+        initial_equations=initial_equations(dae, aliases, aliases.system),
+        state_starts=tuple(start_of(reduced, s) for s in selection.states),
+        differentiated_equations=reduced.equations[len(aliases.system.equations):],
+        dummy_derivatives=selection.dummies, time=dae.time, dummy_choices=selection.choices)
+
+
+def causal_blocks(system: System, selection: StateSelection) -> tuple:
+    """Match, BLT-sort and solve the index-reduced system with the states known."""
+    states = set(selection.states)
+    unknowns = [u for u in system.unknowns if u not in states]
+    rows = [inc - states for inc in system.incidence]
+    match = perfect_matching(system.equations, rows, unknowns, system.attributes)
+    starts = {u: start_of(system, u) for u in unknowns}
+    return tuple(solve_block([system.equations[i] for i in b.equations], b.unknowns,
+                             [rows[i] for i in b.equations], starts, n)
+                 for n, b in enumerate(sort_blocks(rows, match), start=1))

@@ -58,6 +58,22 @@ class NonlinearSystem:
 
 
 @dataclass(frozen=True)
+class DummyChoice:
+    """One dummy-derivative selection (Mattsson-Soederlind) among coupled differentiated equations.
+
+    `static` is True when the chosen pivots depend only on parameters; otherwise the choice was
+    made with the Jacobian at the start values and stays fixed for the whole run (no dynamic
+    state selection). `pivots` are the magnitudes of the pivots at the point of choice.
+    """
+
+    equations: tuple  # DaeEquations whose Jacobian was pivoted
+    candidates: tuple  # Symbols that could become dummy derivatives
+    dummies: tuple  # Symbols chosen
+    static: bool = True
+    pivots: tuple = ()
+
+
+@dataclass(frozen=True)
 class CausalModel:
     name: str
     dae: DAE  # the DAE it came from (variables, parameters, hybrid parts)
@@ -70,6 +86,7 @@ class CausalModel:
     differentiated_equations: tuple = ()  # DaeEquations added by index reduction (for flatten -v)
     dummy_derivatives: tuple = ()  # symbols turned algebraic by the dummy-derivative method
     time: sympy.Symbol = TIME
+    dummy_choices: tuple = ()  # tuple[DummyChoice, ...] how the dummy derivatives were chosen
 
     def computed(self) -> tuple:
         """Every symbol that the blocks compute, in evaluation order."""

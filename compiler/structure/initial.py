@@ -1,0 +1,38 @@
+"""The initial problem's equations: the user's `initial equation`s and `v = start` for fixed starts.
+
+Alias-eliminated variables appear through their alias: their fixed starts were merged into the
+representative (one equation per alias class), and user initial equations are substituted.
+"""
+from __future__ import annotations
+
+import sympy
+
+from compiler.dae import DAE, DaeEquation
+from compiler.structure.alias import AliasResult, substitute
+from compiler.structure.system import System
+
+
+def fixed_start_equation(sym, var, source) -> DaeEquation:
+    """`sym - start == 0`; the text names the variable whose fixed start it is."""
+    start = sympy.sympify(var.start)
+    if source is None or source.name == var.name:
+        text = f"{var.name} = {var.start} (fixed start)"
+        span = var.span
+    else:
+        text = f"{source.name} = {source.start} (fixed start, as {var.name} = {start})"
+        span = source.span if source.span is not None else var.span
+    return DaeEquation(sym - start, text, span)
+
+
+def initial_equations(dae: DAE, aliases: AliasResult, system: System) -> tuple:
+    user = [substitute(eq, aliases.substitution) for eq in dae.initial_equations]
+    fixed = [fixed_start_equation(v, system.attributes[v], aliases.fixed_sources.get(v))
+             for v in system.variables if system.attributes[v].fixed
+             and system.attributes[v].start is not None]
+    return tuple(user + fixed)
+
+
+def start_of(system: System, sym):
+    """The start value (number or parameter expression) of a symbol; 0.0 when it has none."""
+    var = system.attributes.get(sym)
+    return var.start if var is not None and var.start is not None else 0.0
