@@ -168,6 +168,13 @@ def test_history_best_is_monotone_with_elitism(tuned):
     assert tuned.evaluation.fitness <= tuned.ga_fitness
 
 
+def test_every_generation_makes_new_children_even_without_elites(table1):
+    opts = GAOptions(population_size=6, generations=8, elite_count=0, polish=False, seed=4)
+    res = tune(table1, feasible_box(table1), opts)
+    assert res.evaluations >= opts.generations * opts.population_size
+    assert len({h.mean for h in res.history}) > 1
+
+
 def test_migration_copies_best_forward(table1):
     enc = Encoding(feasible_box(table1))
 

@@ -126,6 +126,7 @@ def penalised(problem: ObserverProblem, enc: Encoding, U: np.ndarray) -> np.ndar
 @dataclass
 class _Clock:
     generation: int = 0
+    evaluations: int = 0  # rows passed to the fitness function by pygad
 
 
 def _make_operator(options: GAOptions, clock: _Clock):
@@ -154,13 +155,16 @@ def _new_island(problem, enc, options, clock, initial, seed):
     import pygad
 
     def fitness(_ga, solutions, _idx):
-        return (-penalised(problem, enc, np.asarray(solutions, dtype=float))).tolist()
+        solutions = np.atleast_2d(np.asarray(solutions, dtype=float))
+        clock.evaluations += len(solutions)
+        return (-penalised(problem, enc, solutions)).tolist()
 
     return pygad.GA(
         num_generations=1, num_parents_mating=options.population_size,
         fitness_func=fitness, fitness_batch_size=options.population_size,
         initial_population=initial, gene_type=float, parent_selection_type="rank",
-        keep_elitism=options.elite_count, crossover_type=_make_operator(options, clock),
+        keep_elitism=options.elite_count, keep_parents=0,
+        crossover_type=_make_operator(options, clock),
         mutation_type=None, random_seed=seed, suppress_warnings=True)
 
 
@@ -178,12 +182,10 @@ def tune(problem: ObserverProblem, box: Box, options: GAOptions = GAOptions(),
                for i in range(options.islands)]
     history = [_record(problem, enc, islands, 0)]
     stop_reason = "generations"
-    evaluations = 0
     for gen in range(1, options.generations + 1):
         clock.generation = gen - 1
         for ga in islands:
             ga.run()
-            evaluations += ga.num_fitness_evaluations  # pygad counts per run() call
         if options.islands > 1 and gen % options.migration_interval == 0:
             _migrate(problem, enc, islands, options.migration_fraction)
         history.append(_record(problem, enc, islands, gen))
@@ -192,7 +194,8 @@ def tune(problem: ObserverProblem, box: Box, options: GAOptions = GAOptions(),
         if _stalled(history, options):
             stop_reason = "stall"
             break
-    return _finish(problem, enc, islands, options, tuple(history), stop_reason, evaluations)
+    return _finish(problem, enc, islands, options, tuple(history), stop_reason,
+                   clock.evaluations)
 
 
 def _population(islands) -> np.ndarray:
