@@ -1,0 +1,97 @@
+"""CompiledModel: generated source plus the metadata the runtime needs (IR 5 of the pipeline).
+
+A CompiledModel is frozen and picklable and holds no sympy objects, so loading one from the
+cache imports neither sympy, lark nor networkx. The generated module (see
+`compiler/codegen/emit.py` for its layout) defines::
+
+    parameters(given) -> list[float]   # given[i] is None (use the binding) or a value;
+                                       # bindings are evaluated in dependency order
+    bind(knowns) -> dict of closures   # knowns = parameters + discrete_starts
+        "starts"()            -> list  state start values (guesses for initialization)
+        "rhs"(t, x)           -> ndarray  state derivatives (x: float64 ndarray)
+        "outputs"(t, x)       -> list  values of `output_names`
+        "jac"(t, x)           -> list  d(derivatives)/d(states) at (jac_rows, jac_cols)
+        "init_direct"(t)      -> list  values of the states fixed directly (init_direct)
+        "init_residuals"(t, x)-> list  residuals of every initial equation
+Everything that depends only on the knowns is computed once in `bind`, so the hot functions
+do no work that a parameter change would not invalidate. At events (hybrid half) the runtime
+rebinds with the new discrete values: they live in the knowns vector after the parameters.
+"""
+from __future__ import annotations
+
+import linecache
+import marshal
+import sys
+from dataclasses import dataclass, field
+from typing import Optional
+
+_NAMESPACES: dict = {}  # key -> executed module namespace (per process)
+
+
+@dataclass(frozen=True)
+class CompiledModel:
+    key: str  # content hash of the CausalModel (cache key)
+    name: str
+    source: str  # the generated Python module
+    mode: str  # 'scalar' | 'vector': how rhs was generated
+    state_names: tuple
+    derivative_names: tuple
+    state_nominals: tuple  # floats, for absolute tolerances
+    output_names: tuple  # every recorded variable (states, derivatives, computed, aliases)
+    parameter_names: tuple  # dependency order
+    parameter_defaults: tuple  # float | None (no value)
+    parameter_bindings: tuple  # the binding as text ('' when a plain number)
+    constant_names: tuple  # parameters declared `constant` (cannot be overridden)
+    discrete_names: tuple = ()  # knowns after the parameters: discrete/pre/relation symbols
+    discrete_starts: tuple = ()
+    has_events: bool = False  # relations, samples, when-clauses or discrete equations
+    init_texts: tuple = ()  # one per initial equation
+    init_spans: tuple = ()  # (file, line, col) | None per initial equation
+    init_dependencies: tuple = ()  # per initial equation: state indices it depends on
+    init_direct: tuple = ()  # ((equation index, state index), ...) fixed directly
+    jac_rows: tuple = ()
+    jac_cols: tuple = ()
+    jac_constant: bool = False  # entries depend only on the knowns
+    has_jacobian: bool = True
+    systems: tuple = ()  # (kind, label, equations, span) per algebraic system
+    experiment: tuple = (0.0, 1.0, None, 1e-6)  # start, stop, interval | None, tolerance
+    code: bytes = field(default=b"", repr=False)  # marshalled code object of `source`
+    python_tag: str = ""  # sys.implementation.cache_tag the code was marshalled with
+    version: str = ""  # code generator version
+
+    @property
+    def n_states(self) -> int:
+        return len(self.state_names)
+
+    @property
+    def filename(self) -> str:
+        return f"<pshev {self.name} {self.key[:12]}>"
+
+    def namespace(self) -> dict:
+        """The executed generated module (executed once per process)."""
+        ns = _NAMESPACES.get(self.key)
+        if ns is None:
+            if self.code and self.python_tag == sys.implementation.cache_tag:
+                code = marshal.loads(self.code)
+            else:
+                code = compile(self.source, self.filename, "exec")
+            linecache.cache[self.filename] = (len(self.source), None,
+                                              self.source.splitlines(True), self.filename)
+            ns = {"__name__": f"pshev_generated_{self.key[:12]}"}
+            exec(code, ns)
+            _NAMESPACES[self.key] = ns
+        return ns
+
+    def parameters(self, given: Optional[list] = None) -> list:
+        """Parameter values in `parameter_names` order; `given[i]` overrides (None: binding)."""
+        if given is None:
+            given = [None] * len(self.parameter_names)
+        return self.namespace()["parameters"](given)
+
+    def bind(self, knowns: list) -> dict:
+        """The model's functions for these knowns (parameters + discrete values)."""
+        return self.namespace()["bind"](knowns)
+
+
+def marshal_code(source: str, filename: str) -> tuple[bytes, str]:
+    return marshal.dumps(compile(source, filename, "exec")), sys.implementation.cache_tag

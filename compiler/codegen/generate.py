@@ -1,0 +1,375 @@
+"""Code generation: a CausalModel becomes a CompiledModel (lower, differentiate, emit).
+
+Choices (documented for the reader of the generated code):
+* rhs: scalar float code (mode 'scalar') or grouped numpy code (mode 'vector', for large
+  models made of repeated components); a cost model picks the cheaper one (emit_vector.py).
+* Jacobian: exact, symbolic, sparse; algebraic systems are differentiated implicitly
+  (jacobian.py). If sympy cannot differentiate some expression (an unevaluated Derivative),
+  the model has no Jacobian and stiff solvers fall back to finite differences.
+* CSE: sympy's tree CSE per segment of plain steps (full `sympy.cse` with its sum/product
+  optimisation measured 5x slower for a 400-inertia chain, for no gain on such models).
+"""
+from __future__ import annotations
+
+import sympy
+
+from compiler.codegen.cache import VERSION
+from compiler.codegen.compiled import CompiledModel, marshal_code
+from compiler.codegen.emit import HEADER, Emitter
+from compiler.codegen.jacobian import Propagator, jacobian_items
+from compiler.codegen.lower import (
+    TIME_NAME, Lowering, NewtonSolve, LinearSolve, Step, defines, hoist_steps, names_in,
+    needed, share_subexpressions, uses,
+)
+from compiler.codegen.printer import SCALAR_PRELUDE, CodegenError, Printer
+
+
+
+def generate(causal, key: str, mode: str | None = None) -> CompiledModel:
+    return Generator(causal, key, mode).run()
+
+
+def _num(value):
+    """A float for a plain number (sympy or Python), else None."""
+    if value is None:
+        return None
+    if isinstance(value, (bool, int, float)):
+        return float(value)
+    try:
+        if value.is_Number:
+            return float(value)
+    except AttributeError:
+        pass
+    return None
+
+
+class Generator:
+    def __init__(self, causal, key, mode):
+        self.causal = causal
+        self.dae = causal.dae
+        self.key = key
+        self.mode_request = mode
+        self.vars = {v.name: v for v in self.dae.variables}
+
+    # knowns ------------------------------------------------------------------------------
+    def parameter_names(self) -> tuple:
+        return tuple(s.name for s in self.dae.parameter_order)
+
+    def discrete_knowns(self, params) -> tuple:
+        c = self.causal
+        used: set = set()
+        for b in c.blocks:
+            for e in _block_exprs(b):
+                used |= names_in(e)
+        for _, e in c.aliases:
+            used |= names_in(e)
+        defined = {s.name for s in c.states} | {s.name for s in c.computed()}
+        defined |= {s.name for s, _ in c.aliases} | set(params) | {TIME_NAME}
+        extra = used - defined
+        order = {v.name: i for i, v in enumerate(self.dae.variables)}
+        return tuple(sorted(extra, key=lambda n: (order.get(n, len(order)), n)))
+
+    def discrete_start(self, name):
+        base = name[4:-1] if name.startswith("pre(") else name
+        v = self.vars.get(base)
+        start = _num(v.start) if v is not None else None
+        return 0.0 if start is None else start
+
+    # the run -----------------------------------------------------------------------------
+    def run(self) -> CompiledModel:
+        params = self.parameter_names()
+        discrete = self.discrete_knowns(params)
+        knowns = params + discrete
+        low = Lowering(self.causal, knowns)
+        prog = low.run()
+        prog.steps = share_subexpressions(prog.steps, low.real, low.fresh)
+        for item in prog.steps:
+            if isinstance(item, NewtonSolve):
+                item.args = tuple(sorted(uses(item) - prog.constants))
+        self.prog, self.low = prog, low
+        rhs_items = self.rhs_items = needed(prog.steps, prog.derivatives)
+        jac_items, entries, has_jac = self.jacobian(rhs_items)
+        outputs = self.output_names()
+        init = self.initial(outputs)
+        em = Emitter(prog, low.real, low.fresh)
+        mode, rhs_body = self.rhs_body(em, rhs_items)
+        source = self.source(em, params, rhs_body, jac_items, entries, has_jac, outputs, init)
+        code, tag = marshal_code(source, f"<pshev {self.causal.name} {self.key[:12]}>")
+        return self.compiled(source, mode, params, discrete, outputs, init, entries, has_jac,
+                             code, tag)
+
+    def jacobian(self, rhs_items):
+        prog, low = self.prog, self.low
+        try:
+            prop = Propagator(low.real, low.fresh)
+            newton = {i.system: f"F{i.system}" for i in rhs_items if isinstance(i, NewtonSolve)}
+            items, entries = jacobian_items(prog, rhs_items, prop, newton)
+            items = hoist_steps(prog, items, low.real, low.fresh)
+            items = share_subexpressions(items, low.real, low.fresh)
+            _check_printable(items, entries)
+            return items, entries, True
+        except CodegenError:
+            return [], [], False
+
+    def output_names(self) -> tuple:
+        prog = self.prog
+        computed = list(prog.states) + list(prog.derivatives)
+        for item in [*prog.bind_steps, *prog.steps]:
+            computed.extend(n for n in defines(item) if not n.startswith("$"))
+        present = set(computed)
+        out, seen = [], set()
+
+        def add(n):
+            if n in present and n not in seen:
+                seen.add(n)
+                out.append(n)
+
+        for v in self.dae.variables:
+            if v.kind == "continuous":
+                add(v.name)
+                add(f"der({v.name})")
+        for n in computed:
+            add(n)
+        return tuple(out)
+
+    # initial equations -------------------------------------------------------------------
+    def initial(self, outputs):
+        """Residuals, direct fixes and state dependencies of the initial equations."""
+        prog, real = self.prog, self.low.real
+        eqs = tuple(self.causal.initial_equations)
+        residuals = [real(e.residual) for e in eqs]
+        deps = self.state_dependencies()
+        state_index = {s: i for i, s in enumerate(prog.states)}
+        dependencies, direct, direct_values = [], [], []
+        for k, r in enumerate(residuals):
+            names = names_in(r)
+            dep = set()
+            for n in names:
+                dep |= deps.get(n, set())
+            dependencies.append(tuple(sorted(dep)))
+            value = self.direct_value(r, names, state_index)
+            if value is not None:
+                direct.append((k, state_index[value[0]]))
+                direct_values.append(value[1])
+        texts = tuple(getattr(e, "text", "") or f"{e.residual} = 0" for e in eqs)
+        spans = tuple((e.span.file, e.span.line, e.span.col) if getattr(e, "span", None)
+                      else None for e in eqs)
+        return dict(residuals=residuals, dependencies=tuple(dependencies), direct=tuple(direct),
+                    direct_values=direct_values, texts=texts, spans=spans)
+
+    def direct_value(self, r, names, state_index):
+        """(state, value expr) if `r` is linear in exactly one state and nothing else varies."""
+        hot = names - self.prog.constants - {TIME_NAME}
+        if len(hot) != 1:
+            return None
+        (s,) = hot
+        if s not in state_index:
+            return None
+        sym = self.low.real.symbol(s)
+        coeff = sympy.diff(r, sym)
+        if coeff == 0 or names_in(coeff) - self.prog.constants or sympy.diff(coeff, sym) != 0:
+            return None
+        return s, sympy.expand(sym - r / coeff)
+
+    def state_dependencies(self) -> dict:
+        prog = self.prog
+        deps = {s: {i} for i, s in enumerate(prog.states)}
+        for item in prog.steps:
+            d = set()
+            for n in uses(item):
+                d |= deps.get(n, set())
+            if isinstance(item, NewtonSolve):
+                for s in item.inner:
+                    d |= set().union(*(deps.get(n, set()) for n in names_in(s.expr)))
+            for t in defines(item):
+                deps[t] = d
+        return deps
+
+    # source ------------------------------------------------------------------------------
+    def rhs_body(self, em, rhs_items):
+        from compiler.codegen import emit_vector
+
+        return emit_vector.choose(self, em, rhs_items, self.mode_request)
+
+    def source(self, em, params, rhs_body, jac_items, entries, has_jac, outputs, init):
+        prog, pr = self.prog, em.pr
+        systems = tuple((s.kind, s.label, s.equations, s.span) for s in prog.systems)
+        lines = [HEADER.format(version=VERSION, name=self.causal.name, prelude=SCALAR_PRELUDE,
+                               systems=systems, params=params)]
+        lines += self.parameters_function(params)
+        lines.append("def bind(p):")
+        ind = "    "
+        if prog.knowns:
+            lines.append(f"{ind}{', '.join(em.code_of(k) for k in prog.knowns)}, = p")
+        for item in prog.steps:
+            if isinstance(item, LinearSolve):
+                lines += em.linear_setup(item, ind)
+        lines += em.items(prog.bind_steps, ind, "None")
+        for item in prog.steps:
+            if isinstance(item, NewtonSolve):
+                lines += em.newton_setup(item, ind)
+        starts = ", ".join(pr(self.low.real(s)) for s in self.state_starts())
+        lines += [f"{ind}def starts():", f"{ind}    return [{starts}]"]
+        lines += rhs_body
+        lines += self.outputs_function(em, outputs, ind)
+        lines += self.jac_function(em, jac_items, entries, has_jac, ind)
+        lines += self.init_functions(em, outputs, init, ind)
+        lines.append(f"{ind}return {{'starts': starts, 'rhs': rhs, 'outputs': outputs, "
+                     f"'jac': jac, 'init_direct': init_direct, "
+                     f"'init_residuals': init_residuals}}")
+        return "\n".join(lines) + "\n"
+
+    def unpack_states(self, em, ind) -> list[str]:
+        n = len(self.prog.states)
+        if n == 0:
+            return []
+        return [f"{ind}{', '.join(em.code_of(s) for s in self.prog.states)}, = x.tolist()"]
+
+    def parameters_function(self, params) -> list[str]:
+        lines = ["def parameters(g):"]
+        earlier: dict = {}
+        pr = Printer(earlier)
+        for i, name in enumerate(params):
+            v = self.vars.get(name)
+            value = v.binding if v is not None and v.binding is not None else \
+                (v.start if v is not None else None)
+            code = f"p{i}"
+            if value is None:
+                default = f"_missing(PARAMETER_NAMES, {i})"
+                lines.append(f"    {code} = g[{i}]")
+                lines.append(f"    if {code} is None: raise {default}")
+            else:
+                try:
+                    text = pr(self.low.real(value))
+                except CodegenError as e:
+                    raise CodegenError(f"the binding of parameter '{name}' uses something that "
+                                       f"is not an earlier parameter ({e.message})") from None
+                lines.append(f"    {code} = {text} if g[{i}] is None else g[{i}]")
+            earlier[name] = code
+        lines.append(f"    return [{', '.join(f'p{i}' for i in range(len(params)))}]")
+        return lines
+
+    def state_starts(self):
+        starts = tuple(self.causal.state_starts)
+        if len(starts) == len(self.causal.states):
+            return [0 if s is None else s for s in starts]
+        out = []
+        for s in self.causal.states:
+            v = self.vars.get(s.name)
+            out.append(v.start if v is not None and v.start is not None else 0)
+        return out
+
+    def outputs_function(self, em, outputs, ind) -> list[str]:
+        lines = [f"{ind}def outputs(t, x):"] + self.unpack_states(em, ind + "    ")
+        lines += em.items(self.prog.steps, ind + "    ")
+        lines.append(f"{ind}    return [{', '.join(em.code_of(n) for n in outputs)}]")
+        return lines
+
+    def jac_function(self, em, items, entries, has_jac, ind) -> list[str]:
+        lines = [f"{ind}def jac(t, x):"]
+        if not has_jac:
+            return lines + [f"{ind}    raise NotImplementedError('no symbolic Jacobian')"]
+        if any(names_in(e) - self.prog.constants for _, _, e in entries):
+            lines += self.unpack_states(em, ind + "    ")
+            lines += em.items(needed(self.rhs_items, self._jac_roots(items, entries)), ind + "    ")
+            lines += em.items(items, ind + "    ")
+        values = ", ".join(em.pr(e) for _, _, e in entries)
+        return lines + [f"{ind}    return [{values}]"]
+
+    def _jac_roots(self, items, entries):
+        """Forward values the derivative code reads (systems: their solution and matrices)."""
+        roots = set()
+        for item in items:
+            if isinstance(item, Step):
+                roots |= names_in(item.expr)
+        for item in self.rhs_items:
+            if isinstance(item, (NewtonSolve, LinearSolve)):
+                roots |= set(defines(item))
+        for _, _, e in entries:
+            roots |= names_in(e)
+        return roots
+
+    def init_functions(self, em, outputs, init, ind) -> list[str]:
+        direct = ", ".join(em.pr(v) for v in init["direct_values"])
+        lines = [f"{ind}def init_direct(t):", f"{ind}    return [{direct}]"]
+        slot = {n: f"o[{i}]" for i, n in enumerate(outputs)}
+        base = em.names
+
+        def lookup(name):
+            return slot[name] if name in slot else base.map[name]
+
+        pr = Printer(lookup)
+        res = ", ".join(pr(r) for r in init["residuals"])
+        lines += [f"{ind}def init_residuals(t, x):", f"{ind}    o = outputs(t, x)",
+                  f"{ind}    return [{res}]"]
+        return lines
+
+    def compiled(self, source, mode, params, discrete, outputs, init, entries, has_jac, code,
+                 tag) -> CompiledModel:
+        dae, prog = self.dae, self.prog
+        defaults, bindings = self.parameter_defaults(params)
+        nominal = []
+        for s in prog.states:
+            v = self.vars.get(s)
+            nominal.append(float(v.nominal) if v is not None and v.nominal else 1.0)
+        exp = dae.experiment
+        return CompiledModel(
+            key=self.key, name=self.causal.name, source=source, mode=mode,
+            state_names=prog.states, derivative_names=prog.derivatives,
+            state_nominals=tuple(nominal), output_names=outputs, parameter_names=params,
+            parameter_defaults=defaults, parameter_bindings=bindings,
+            constant_names=tuple(n for n in params if self.vars.get(n) is not None
+                                 and self.vars[n].kind == "constant"),
+            discrete_names=discrete,
+            discrete_starts=tuple(self.discrete_start(n) for n in discrete),
+            has_events=bool(dae.relations or dae.samples or dae.when_clauses
+                            or dae.discrete_equations),
+            init_texts=init["texts"], init_spans=init["spans"],
+            init_dependencies=init["dependencies"], init_direct=init["direct"],
+            jac_rows=tuple(i for i, _, _ in entries), jac_cols=tuple(j for _, j, _ in entries),
+            jac_constant=has_jac and not any(names_in(e) - prog.constants for _, _, e in entries),
+            has_jacobian=has_jac,
+            systems=tuple((s.kind, s.label, s.equations, s.span) for s in prog.systems),
+            experiment=(float(exp.start_time), float(exp.stop_time),
+                        None if exp.interval is None else float(exp.interval),
+                        float(exp.tolerance)),
+            code=code, python_tag=tag, version=VERSION)
+
+    def parameter_defaults(self, params):
+        values: dict = {}
+        defaults, bindings = [], []
+        for name in params:
+            v = self.vars.get(name)
+            b = v.binding if v is not None and v.binding is not None else \
+                (v.start if v is not None else None)
+            bindings.append("" if b is None or _num(b) is not None else str(b))
+            val = _num(b)
+            if val is None and b is not None:
+                try:
+                    val = float(sympy.sympify(b).xreplace(
+                        {s: values[s.name] for s in b.free_symbols if s.name in values}))
+                except (TypeError, ValueError, AttributeError):
+                    val = None
+            defaults.append(val)
+            if val is not None:
+                values[name] = val
+        return tuple(defaults), tuple(bindings)
+
+
+def _block_exprs(b):
+    kind = type(b).__name__
+    if kind == "Assign":
+        return [b.expr]
+    if kind == "LinearSystem":
+        return [*b.rhs, *(a for row in b.matrix for a in row)]
+    return [*b.residuals, *(a.expr for a in b.inner)]
+
+
+def _check_printable(items, entries):
+    """Raise CodegenError early if a derivative cannot be printed (e.g. Derivative(...))."""
+    pr = Printer(lambda name: name)
+    for item in items:
+        if isinstance(item, Step):
+            pr(item.expr)
+    for _, _, e in entries:
+        pr(e)

@@ -1,0 +1,167 @@
+"""Symbolic Jacobians by forward propagation through the step chain (sparse).
+
+For each computed value v, `D[v]` maps a seed (a state, or a Newton unknown) to the symbol or
+number holding dv/dseed: dv/ds = sum over the names u in v's expression of d(expr)/du * du/ds.
+Only non-zero entries are kept, so the cost follows the sparsity of the model.
+
+Algebraic systems are differentiated implicitly, never by finite differences:
+* a numeric linear solve A z = b gives dz/ds = A^-1 (db/ds - dA/ds z), one extra solve with
+  the same matrix for all seed columns;
+* a Newton solve F(z) = 0 gives dz/ds = -(dF/dz)^-1 dF/ds|z, with dF/dz the Newton Jacobian
+  at the converged solution; the torn (inner) variables are then propagated with dz/ds.
+Small linear systems were already turned into explicit steps by the lowering.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import sympy
+
+from compiler.codegen.lower import LinearSolve, NewtonSolve, Step, names_in
+
+ONE = sympy.Integer(1)
+
+
+@dataclass
+class Raw:
+    """Lines of code made at emission time: `make(printer) -> list[str]`; defines `names`."""
+
+    make: object
+    names: tuple = ()
+
+
+class Propagator:
+    """Accumulates derivative steps; `D` is the derivative table (see module docstring)."""
+
+    def __init__(self, real, fresh):
+        self.real = real
+        self.fresh = fresh
+
+    def total(self, expr, D: dict) -> dict:
+        """d(expr)/d(seed) for every seed that expr depends on, as sympy expressions."""
+        terms: dict = {}
+        for u in names_in(expr):
+            du = D.get(u)
+            if not du:
+                continue
+            pu = sympy.diff(expr, self.real.symbol(u))
+            if pu == 0:
+                continue
+            for seed, d in du.items():
+                terms.setdefault(seed, []).append(pu if d == 1 else pu * d)
+        out = {}
+        for seed, ts in terms.items():
+            e = sympy.Add(*ts)
+            if e != 0:
+                out[seed] = e
+        return out
+
+    def named(self, derivs: dict, sink: list) -> dict:
+        """Give each non-trivial derivative expression a temp step; return the table row."""
+        row = {}
+        for seed, e in derivs.items():
+            if e.is_Number or e.is_Symbol:
+                row[seed] = e
+            else:
+                name = self.fresh("d")
+                sink.append(Step(name, e))
+                row[seed] = self.real.symbol(name)
+        return row
+
+    def step(self, step: Step, D: dict, sink: list) -> None:
+        row = self.named(self.total(step.expr, D), sink)
+        if row:
+            D[step.target] = row
+
+    def steps(self, steps, D, sink) -> None:
+        for s in steps:
+            self.step(s, D, sink)
+
+
+def jacobian_items(prog, forward: list, propagator: Propagator, newton_jac: dict):
+    """Items (steps and raw code) computing d(derivatives)/d(states), plus the entries.
+
+    `forward` is the rhs body (its values are available); `newton_jac[k]` gives, for
+    NewtonSolve system k, the code name of its residual function (returns r, dF/dz).
+    Returns (items, entries) with entries = [(row, col, sympy expr)], sparse.
+    """
+    D: dict = {s: {s: ONE} for s in prog.states}
+    items: list = []
+    for item in forward:
+        if isinstance(item, Step):
+            propagator.step(item, D, items)
+        elif isinstance(item, LinearSolve):
+            _linear(item, D, items, propagator)
+        else:
+            _newton(item, D, items, propagator, newton_jac[item.system])
+    col = {s: j for j, s in enumerate(prog.states)}
+    entries = []
+    for i, d in enumerate(prog.derivatives):
+        for seed, e in D.get(d, {}).items():
+            entries.append((i, col[seed], e))
+    return items, entries
+
+
+def _solve_columns(n, rows, seeds, matrix_code, items, propagator, names, D):
+    """Emit M[i, c] = rows[i][seed]; DZ = solve(matrix, M); D[name_i][seed] = DZ[i][c]."""
+    tag = propagator.fresh("M").lstrip("$")
+    outs = [[propagator.fresh("d") for _ in seeds] for _ in range(n)]
+
+    def make(pr):
+        lines = [f"_{tag} = _zeros(({n}, {len(seeds)}))"]
+        for i, row in enumerate(rows):
+            for c, seed in enumerate(seeds):
+                e = row.get(seed)
+                if e is not None:
+                    lines.append(f"_{tag}[{i}, {c}] = {pr(e)}")
+        lines.append(f"_{tag} = _solve({matrix_code(pr)}, _{tag}).tolist()")
+        for i in range(n):
+            for c in range(len(seeds)):
+                lines.append(f"{pr(propagator.real.symbol(outs[i][c]))} = _{tag}[{i}][{c}]")
+        return lines
+
+    items.append(Raw(make, tuple(x for r in outs for x in r)))
+    for i, name in enumerate(names):
+        D[name] = {seed: propagator.real.symbol(outs[i][c]) for c, seed in enumerate(seeds)}
+
+
+def _linear(item: LinearSolve, D, items, propagator):
+    n = len(item.unknowns)
+    z = [propagator.real.symbol(u) for u in item.unknowns]
+    rows = []
+    for i in range(n):
+        acc = dict(propagator.total(item.rhs[i], D))
+        for k in range(n):
+            for seed, e in propagator.total(item.matrix[i][k], D).items():
+                acc[seed] = acc.get(seed, 0) - e * z[k]
+        rows.append({s: e for s, e in acc.items() if e != 0})
+    seeds = sorted({s for r in rows for s in r})
+    if seeds:
+        _solve_columns(n, rows, seeds, lambda pr: f"A{item.system}", items, propagator,
+                       item.unknowns, D)
+
+
+def _newton(item: NewtonSolve, D, items, propagator, fname):
+    n = len(item.unknowns)
+    fixed = dict(D)  # z held fixed: dF/ds at constant z, through the inner steps
+    propagator.steps(item.inner, fixed, items)
+    rows = [propagator.total(r, fixed) for r in item.residuals]
+    seeds = sorted({s for r in rows for s in r})
+    if seeds:
+        tag = propagator.fresh("Fz").lstrip("$")
+
+        def make_fz(pr, tag=tag):
+            z = [pr(propagator.real.symbol(u)) for u in item.unknowns]
+            zarg = z[0] if n == 1 else "[" + ", ".join(z) + "]"
+            args = "".join(", " + pr(propagator.real.symbol(a)) for a in item.args)
+            return [f"_{tag} = {fname}({zarg}{args})[1]"]
+
+        items.append(Raw(make_fz))
+        if n == 1:
+            rows = [{s: -e / sympy.Symbol("$" + tag, real=True) for s, e in rows[0].items()}]
+            D[item.unknowns[0]] = propagator.named(rows[0], items)
+        else:
+            neg = [{s: -e for s, e in r.items()} for r in rows]
+            _solve_columns(n, neg, seeds, lambda pr, tag=tag: f"_{tag}", items, propagator,
+                           item.unknowns, D)
+    propagator.steps(item.inner, D, items)

@@ -1,0 +1,402 @@
+"""Lowering: a CausalModel becomes a straight-line `Program` of steps over named values.
+
+Passes, in order: symbols are re-made real (so that sympy differentiates `abs`, `sign`
+correctly); blocks become steps (small linear systems are solved symbolically by Cramer's rule
+over placeholder entries, larger ones stay numeric solves, nonlinear ones Newton solves);
+aliases are appended; whatever depends only on parameters and other knowns is hoisted into
+the bind prologue (computed once per parameter set / event, not at every call); common
+subexpressions are shared per segment between system solves (sympy's tree CSE).
+
+Internal names start with '$' so they can never clash with model variables.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from itertools import count
+
+import sympy
+
+from pshev_dsl.diagnostics import StructureError
+from compiler.codegen.printer import CodegenError
+
+TIME_NAME = "time"
+SMALL_LINEAR = 3  # linear blocks up to this size are solved symbolically at codegen time
+
+
+@dataclass
+class Step:
+    """target := expr. `guard` names a system whose singularity a zero value means."""
+
+    target: str
+    expr: object
+    guard: int | None = None
+
+
+@dataclass
+class LinearSolve:
+    """Solve A z = b numerically at each call (entries are expressions)."""
+
+    unknowns: tuple
+    matrix: tuple  # rows of expressions
+    rhs: tuple
+    system: int  # index into Program.systems
+
+
+@dataclass
+class NewtonSolve:
+    """Damped Newton on residuals(z) == 0; inner steps are evaluated before the residuals."""
+
+    unknowns: tuple
+    residuals: tuple
+    inner: list
+    start: tuple
+    system: int
+    args: tuple = ()  # hot names the residual function takes (set after hoisting)
+
+
+@dataclass(frozen=True)
+class SystemInfo:
+    """What a message about an algebraic system names: its label and equations."""
+
+    kind: str  # 'linear' | 'nonlinear'
+    label: str
+    equations: tuple  # equation texts
+    span: object = None  # (file, line, col) of the first equation, or None
+
+
+@dataclass
+class Program:
+    states: tuple
+    derivatives: tuple
+    knowns: tuple  # parameters (in dependency order), then discrete knowns
+    bind_steps: list  # computed once per bind (hoisted, knowns-only)
+    steps: list  # Step | LinearSolve | NewtonSolve, in evaluation order
+    outputs: tuple  # names recorded by outputs(), in order
+    systems: list = field(default_factory=list)
+    constants: set = field(default_factory=set)  # knowns and bind-step targets
+    memo: dict = field(default_factory=dict)  # hoisted expression -> its bind-time symbol
+
+
+def names_in(expr) -> set:
+    if isinstance(expr, (int, float)):
+        return set()
+    return {s.name for s in expr.free_symbols}
+
+
+def defines(item) -> tuple:
+    if isinstance(item, Step):
+        return (item.target,)
+    if isinstance(item, LinearSolve):
+        return tuple(item.unknowns)
+    return tuple(item.unknowns) + tuple(s.target for s in item.inner)
+
+
+def uses(item) -> set:
+    if isinstance(item, Step):
+        return names_in(item.expr)
+    if isinstance(item, LinearSolve):
+        out = set()
+        for e in [*item.rhs, *(x for row in item.matrix for x in row)]:
+            out |= names_in(e)
+        return out
+    out = set()
+    for e in item.residuals:
+        out |= names_in(e)
+    for s in item.inner:
+        out |= names_in(s.expr)
+    return out - set(defines(item))
+
+
+class Realifier:
+    """Re-makes every symbol as a real symbol of the same name (memoised)."""
+
+    def __init__(self):
+        self.cache: dict[str, sympy.Symbol] = {}
+
+    def symbol(self, name: str) -> sympy.Symbol:
+        s = self.cache.get(name)
+        if s is None:
+            s = self.cache[name] = sympy.Symbol(name, real=True)
+        return s
+
+    def __call__(self, expr):
+        if isinstance(expr, (int, float)):
+            return sympy.sympify(expr)
+        expr = sympy.sympify(expr)
+        syms = expr.free_symbols
+        if not syms:
+            return expr
+        return expr.xreplace({s: self.symbol(s.name) for s in syms if not s.is_real})
+
+
+def _equation_texts(equations) -> tuple:
+    return tuple(getattr(e, "text", "") or str(getattr(e, "residual", e)) for e in equations)
+
+
+def _first_span(equations):
+    for e in equations:
+        span = getattr(e, "span", None)
+        if span is not None:
+            return (span.file, span.line, span.col)
+    return None
+
+
+class Lowering:
+    """Turns a CausalModel into a Program (see module docstring)."""
+
+    def __init__(self, causal, knowns: tuple):
+        self.causal = causal
+        self.real = Realifier()
+        self.knowns = knowns
+        self.systems: list[SystemInfo] = []
+        self.temp = count()
+
+    def fresh(self, prefix: str) -> str:
+        return f"${prefix}{next(self.temp)}"
+
+    def run(self) -> Program:
+        c = self.causal
+        steps = []
+        for k, block in enumerate(c.blocks):
+            steps.extend(self.block(k, block))
+        steps.extend(self.alias_steps(steps))
+        states = tuple(s.name for s in c.states)
+        derivs = tuple(d.name for d in c.derivatives)
+        prog = Program(states, derivs, self.knowns, [], steps, (), self.systems)
+        check_defined(prog)
+        hoist(prog, self.real, self.fresh)
+        return prog
+
+    # blocks ------------------------------------------------------------------------------
+    def block(self, k, block):
+        kind = type(block).__name__
+        if kind == "Assign":
+            return [Step(block.target.name, self.real(block.expr))]
+        if kind == "LinearSystem":
+            return self.linear(k, block)
+        if kind == "NonlinearSystem":
+            return [self.nonlinear(k, block)]
+        raise CodegenError(f"unknown block type {kind}")
+
+    def system_info(self, kind, block, label) -> int:
+        eqs = tuple(block.equations)
+        self.systems.append(SystemInfo(kind, label, _equation_texts(eqs), _first_span(eqs)))
+        return len(self.systems) - 1
+
+    def linear(self, k, block):
+        names = tuple(u.name for u in block.unknowns)
+        label = f"linear system {k} ({', '.join(names)})"
+        sysno = self.system_info("linear", block, label)
+        matrix = tuple(tuple(self.real(a) for a in row) for row in block.matrix)
+        rhs = tuple(self.real(b) for b in block.rhs)
+        if len(names) > SMALL_LINEAR:
+            return [LinearSolve(names, matrix, rhs, sysno)]
+        return self.cramer(names, matrix, rhs, sysno, block)
+
+    def cramer(self, names, matrix, rhs, sysno, block):
+        """Symbolic solution over placeholder entries: no expression swell."""
+        steps = []
+
+        def place(e):
+            if e.is_Number:
+                return e
+            name = self.fresh("a")
+            steps.append(Step(name, e))
+            return self.real.symbol(name)
+
+        A = sympy.Matrix([[place(a) for a in row] for row in matrix])
+        b = [place(x) for x in rhs]
+        det = sympy.expand(A.det(method="berkowitz")) if len(names) > 1 else A[0, 0]
+        if det == 0:
+            raise StructureError(f"{self.systems[sysno].label} is singular: "
+                                 + "; ".join(self.systems[sysno].equations))
+        if not det.is_Number:
+            dname = self.fresh("det")
+            steps.append(Step(dname, det, guard=sysno))
+            det = self.real.symbol(dname)
+        for i, name in enumerate(names):
+            Ai = A.copy()
+            Ai[:, i] = sympy.Matrix(b)
+            num = sympy.expand(Ai.det(method="berkowitz")) if len(names) > 1 else b[0]
+            steps.append(Step(name, num / det))
+        return steps
+
+    def nonlinear(self, k, block):
+        names = tuple(u.name for u in block.unknowns)
+        label = block.name or f"nonlinear system {k} ({', '.join(names)})"
+        sysno = self.system_info("nonlinear", block, label)
+        inner = [Step(a.target.name, self.real(a.expr)) for a in block.inner]
+        residuals = tuple(self.real(r) for r in block.residuals)
+        start = tuple(self.real(s if s is not None else 0) for s in block.start) or \
+            tuple(sympy.Integer(0) for _ in names)
+        if len(start) != len(names):
+            raise CodegenError(f"{label}: {len(start)} start values for {len(names)} unknowns")
+        return NewtonSolve(names, residuals, inner, start, sysno)
+
+    def alias_steps(self, steps):
+        """Aliases as steps, ordered so that each one follows what it uses."""
+        pending = [(s.name, self.real(e)) for s, e in self.causal.aliases]
+        targets = {t for item in steps for t in defines(item)}
+        alias_names = {n for n, _ in pending}
+        out = []
+        while pending:
+            ready = [(n, e) for n, e in pending if not (names_in(e) & alias_names - targets)]
+            if not ready:
+                raise CodegenError("cyclic aliases: " + ", ".join(n for n, _ in pending))
+            for n, e in ready:
+                out.append(Step(n, e))
+                targets.add(n)
+            pending = [p for p in pending if p not in ready]
+        return out
+
+
+def check_defined(prog: Program) -> None:
+    """Every used name is a state, a known, time, or defined by an earlier step."""
+    known = set(prog.states) | set(prog.knowns) | {TIME_NAME}
+    for item in prog.steps:
+        missing = uses(item) - known
+        if missing:
+            raise CodegenError(f"the causal model uses {', '.join(sorted(missing))} "
+                               f"before any block computes it")
+        known.update(defines(item))
+    for d in prog.derivatives:
+        if d not in known:
+            raise CodegenError(f"no block computes the state derivative {d}")
+
+
+# hoisting ----------------------------------------------------------------------------------
+def hoist(prog: Program, real: Realifier, fresh) -> None:
+    """Move knowns-only work into the bind prologue (recomputed per parameter set)."""
+    prog.constants = set(prog.knowns)
+    prog.steps = hoist_steps(prog, prog.steps, real, fresh)
+
+
+def hoist_steps(prog: Program, steps: list, real: Realifier, fresh) -> list:
+    """Steps over knowns only go to `prog.bind_steps`; the rest keep their varying part."""
+    const, memo, kept = prog.constants, prog.memo, []
+    for item in steps:
+        if isinstance(item, Step) and names_in(item.expr) <= const:
+            prog.bind_steps.append(item)
+            const.add(item.target)
+            continue
+        if not isinstance(item, (Step, LinearSolve, NewtonSolve)):
+            kept.append(item)  # raw code (Jacobian solves): left alone
+            continue
+        _hoist_item(item, const, memo, prog.bind_steps, real, fresh)
+        kept.append(item)
+    return kept
+
+
+def _hoist_item(item, const, memo, sink, real, fresh):
+    h = lambda e: hoist_expr(e, const, memo, sink, real, fresh)
+    if isinstance(item, Step):
+        item.expr = h(item.expr)
+    elif isinstance(item, LinearSolve):
+        item.matrix = tuple(tuple(h(a) for a in row) for row in item.matrix)
+        item.rhs = tuple(h(b) for b in item.rhs)
+    else:
+        for s in item.inner:
+            s.expr = h(s.expr)
+        item.residuals = tuple(h(r) for r in item.residuals)
+
+
+def _is_const(e, const) -> bool:
+    return all(s.name in const for s in e.free_symbols)
+
+
+def hoist_expr(e, const, memo, sink, real, fresh):
+    """Replace maximal knowns-only, non-trivial subtrees of `e` by bind-time values."""
+    if e.is_Atom:
+        return e
+    if _is_const(e, const):
+        return _hoisted(e, memo, sink, real, fresh, const)
+    if e.is_Add or e.is_Mul:
+        fixed = [a for a in e.args if _is_const(a, const) and not a.is_Number]
+        rest = [a for a in e.args if a not in fixed]
+        if len(fixed) >= 2 or (fixed and not fixed[0].is_Atom):
+            part = _hoisted(e.func(*fixed), memo, sink, real, fresh, const)
+            rest = [hoist_expr(a, const, memo, sink, real, fresh) for a in rest]
+            return e.func(part, *rest)
+    if isinstance(e, sympy.Piecewise):
+        return e.func(*[(hoist_expr(p.expr, const, memo, sink, real, fresh), p.cond)
+                        for p in e.args])
+    if not isinstance(e, sympy.Expr):
+        return e
+    args = [hoist_expr(a, const, memo, sink, real, fresh) for a in e.args]
+    return e.func(*args)
+
+
+def _hoisted(e, memo, sink, real, fresh, const):
+    if e.is_Atom:
+        return e
+    sym = memo.get(e)
+    if sym is None:
+        name = fresh("h")
+        sink.append(Step(name, e))
+        const.add(name)
+        sym = memo[e] = real.symbol(name)
+    return sym
+
+
+# common subexpressions ---------------------------------------------------------------------
+def share_subexpressions(steps: list, real: Realifier, fresh) -> list:
+    """Tree CSE per segment of plain steps (systems are segment boundaries)."""
+    out, segment = [], []
+    for item in steps:
+        if isinstance(item, Step):
+            segment.append(item)
+            continue
+        out.extend(_cse_segment(segment, real, fresh))
+        segment = []
+        out.append(item)
+    out.extend(_cse_segment(segment, real, fresh))
+    return out
+
+
+def _tree_cse(exprs, symbols):
+    try:
+        from sympy.simplify.cse_main import tree_cse
+    except ImportError:  # pragma: no cover - older/newer sympy layouts
+        return sympy.cse(exprs, symbols=symbols, order="none")
+    return tree_cse(exprs, symbols, order="none")
+
+
+def _cse_segment(segment, real, fresh):
+    if len(segment) < 2:
+        return segment
+    exprs = [s.expr for s in segment]
+    symbols = (real.symbol(fresh("c")) for _ in count())
+    replacements, reduced = _tree_cse(exprs, symbols)
+    if not replacements:
+        return segment
+    pending = {sym.name: Step(sym.name, e) for sym, e in replacements}
+    order = [sym.name for sym, _ in replacements]
+    placed: set = set()
+    out = []
+
+    def place(name):
+        if name in placed:
+            return
+        placed.add(name)
+        for dep in names_in(pending[name].expr):
+            if dep in pending:
+                place(dep)
+        out.append(pending[name])
+
+    for step, expr in zip(segment, reduced):
+        for dep in sorted(names_in(expr) & pending.keys(), key=order.index):
+            place(dep)
+        out.append(Step(step.target, expr, step.guard))
+    return out
+
+
+def needed(steps: list, roots) -> list:
+    """The steps that the `roots` depend on (dead-code elimination), in order."""
+    want = set(roots)
+    keep = []
+    for item in reversed(steps):
+        if want & set(defines(item)):
+            keep.append(item)
+            want |= uses(item)
+    keep.reverse()
+    return keep

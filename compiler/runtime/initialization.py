@@ -1,0 +1,189 @@
+"""Consistent initial values: the states that satisfy the initial equations at the start time.
+
+The unknowns are the states; every other variable is computed from them by the blocks. An
+initial equation of the form ``x - <knowns> = 0`` fixes its state directly. The remaining
+equations and states must match one to one (structurally, by the states each equation depends
+on through the blocks); then a damped Newton iteration with a finite-difference Jacobian
+solves them, starting from the start values. Mismatches and failures are InitializationErrors
+that name the states or the equations.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from pshev_dsl.diagnostics import InitializationError, Span
+
+MAX_ITER = 50
+STEP_TOL = 1e-11  # relative Newton step that counts as converged
+SINGULAR = 1e-12  # ratio of extreme singular values below which the system is singular
+
+
+class Initializer:
+    def __init__(self, compiled, fns, t0: float):
+        self.c = compiled
+        self.fns = fns
+        self.t0 = t0
+        self.iterations = 0
+        self.residual_calls = 0
+
+    # messages ----------------------------------------------------------------------------
+    def eq(self, k: int) -> str:
+        return self.c.init_texts[k]
+
+    def span(self, k: int):
+        s = self.c.init_spans[k] if k < len(self.c.init_spans) else None
+        return Span(*s) if s else None
+
+    def states(self, idx) -> str:
+        return ", ".join(self.c.state_names[i] for i in idx)
+
+    # the problem -------------------------------------------------------------------------
+    def run(self) -> np.ndarray:
+        c = self.c
+        x = np.array(self.fns["starts"](), dtype=float)
+        fixed = self.apply_direct(x)
+        direct_eqs = {e for e, _ in c.init_direct}
+        rest = [k for k in range(len(c.init_texts)) if k not in direct_eqs]
+        free = [i for i in range(c.n_states) if i not in fixed]
+        self.check_structure(rest, free, fixed)
+        if free:
+            x = self.newton(x, rest, free)
+        return x
+
+    def apply_direct(self, x) -> dict:
+        fixed: dict = {}
+        values = self.fns["init_direct"](self.t0)
+        for (k, i), value in zip(self.c.init_direct, values):
+            if i in fixed:
+                raise InitializationError(
+                    f"the initial conditions are over-specified: both '{self.eq(fixed[i])}' "
+                    f"and '{self.eq(k)}' fix the start value of {self.c.state_names[i]}",
+                    self.span(k))
+            fixed[i] = k
+            x[i] = value
+        return fixed
+
+    def check_structure(self, rest, free, fixed) -> None:
+        free_set = set(free)
+        adj = {k: [i for i in self.c.init_dependencies[k] if i in free_set] for k in rest}
+        match = _max_matching(rest, adj)
+        undetermined = [i for i in free if i not in match.values()]
+        extra = [k for k in rest if k not in match]
+        if undetermined:
+            raise InitializationError(
+                "the initial conditions are under-specified: nothing determines the start "
+                f"value{'s' * (len(undetermined) > 1)} of {self.states(undetermined)}",
+                None, ("give them `fixed = true` start values or add initial equations",))
+        if extra:
+            involved = sorted({i for k in extra for i in self.c.init_dependencies[k]})
+            what = (f"they involve {self.states(involved)}, already determined by the other "
+                    "initial conditions") if involved else "they involve no state"
+            raise InitializationError(
+                f"the initial conditions are over-specified: {len(extra)} initial "
+                f"equation{'s' * (len(extra) > 1)} too many: "
+                + "; ".join(f"'{self.eq(k)}'" for k in extra),
+                self.span(extra[0]), (what,))
+
+    # Newton ------------------------------------------------------------------------------
+    def residuals(self, x, rest) -> np.ndarray:
+        self.residual_calls += 1
+        try:
+            r = self.fns["init_residuals"](self.t0, x)
+        except (ArithmeticError, ValueError) as e:
+            raise InitializationError(
+                f"evaluating the model for initialization failed ({e}) with "
+                + ", ".join(f"{n} = {v:.6g}" for n, v in zip(self.c.state_names, x))) from None
+        return np.array([r[k] for k in rest], dtype=float)
+
+    def jacobian(self, x, rest, free, r0) -> np.ndarray:
+        J = np.empty((len(rest), len(free)))
+        for col, i in enumerate(free):
+            h = 1e-7 * max(abs(x[i]), self.c.state_nominals[i])
+            xp = x.copy()
+            xp[i] += h
+            J[:, col] = (self.residuals(xp, rest) - r0) / h
+        return J
+
+    def newton(self, x, rest, free) -> np.ndarray:
+        free = list(free)
+        r = self.residuals(x, rest)
+        for it in range(MAX_ITER):
+            self.iterations = it + 1
+            if not np.all(np.isfinite(r)):
+                self.fail(x, r, rest, "the residuals are not finite")
+            J = self.jacobian(x, rest, free, r)
+            self.check_regular(J, rest, free)
+            dz = np.linalg.solve(J, r)
+            x, r, step = self.damped_step(x, r, dz, rest, free)
+            z = x[free]
+            nominal = np.array([self.c.state_nominals[i] for i in free])
+            if np.all(np.abs(step) <= STEP_TOL * np.maximum(np.abs(z), nominal)):
+                return x
+            if np.max(np.abs(r)) == 0.0:
+                return x
+        self.fail(x, r, rest, f"no convergence in {MAX_ITER} damped Newton iterations")
+
+    def damped_step(self, x, r, dz, rest, free):
+        norm = float(np.max(np.abs(r)))
+        lam = 1.0
+        while True:
+            xn = x.copy()
+            xn[free] = x[free] - lam * dz
+            rn = self.residuals(xn, rest)
+            nn = float(np.max(np.abs(rn))) if np.all(np.isfinite(rn)) else math.inf
+            if nn < (1 - 1e-4 * lam) * norm or lam < 1e-4 or norm == 0.0:
+                if not math.isfinite(nn):
+                    self.fail(xn, rn, rest, "the residuals are not finite")
+                return xn, rn, lam * dz
+            lam *= 0.5
+
+    def check_regular(self, J, rest, free) -> None:
+        if J.size == 0:
+            return
+        u, s, vt = np.linalg.svd(J)
+        if s[0] == 0.0 or s[-1] / s[0] < SINGULAR:
+            null = vt[-1]
+            states = [free[j] for j in np.flatnonzero(np.abs(null) > 0.1 * np.max(np.abs(null)))]
+            left = u[:, -1]
+            eqs = [rest[k] for k in np.flatnonzero(np.abs(left) > 0.1 * np.max(np.abs(left)))]
+            raise InitializationError(
+                "the initial equations are singular at the start values: they do not determine "
+                f"{self.states(states)}", self.span(eqs[0]) if eqs else None,
+                tuple(f"equation: {self.eq(k)}" for k in eqs))
+
+    def fail(self, x, r, rest, why: str):
+        order = np.argsort(-np.abs(r))[:3]
+        worst = "; ".join(f"'{self.eq(rest[k])}' (residual {r[k]:.3g})" for k in order)
+        raise InitializationError(
+            f"initialization failed: {why}; largest residuals: {worst}",
+            self.span(rest[order[0]]) if len(order) else None,
+            ("last iterate: " + ", ".join(f"{n} = {v:.6g}" for n, v in
+                                          zip(self.c.state_names, x)),))
+
+
+def _max_matching(rows, adj) -> dict:
+    """Maximum bipartite matching row -> column (Kuhn's augmenting paths)."""
+    owner: dict = {}  # column -> row
+
+    def augment(row, seen) -> bool:
+        for col in adj[row]:
+            if col in seen:
+                continue
+            seen.add(col)
+            if col not in owner or augment(owner[col], seen):
+                owner[col] = row
+                return True
+        return False
+
+    for row in rows:
+        augment(row, set())
+    return {row: col for col, row in owner.items()}
+
+
+def initialize(compiled, fns, t0: float) -> tuple[np.ndarray, dict]:
+    """Consistent initial states at t0 and statistics (iterations, residual calls)."""
+    init = Initializer(compiled, fns, t0)
+    x = init.run()
+    return x, {"init_iterations": init.iterations, "init_residual_calls": init.residual_calls}

@@ -1,0 +1,36 @@
+"""Parameter values: defaults and user overrides by name, evaluated in dependency order."""
+from __future__ import annotations
+
+import difflib
+from typing import Mapping, Optional
+
+from pshev_dsl.diagnostics import UsageError
+
+
+def resolve_parameters(compiled, params: Optional[Mapping[str, float]] = None) -> list:
+    """Values of `compiled.parameter_names`; an override replaces a binding, and every
+    parameter bound to it is recomputed from the new value."""
+    names = compiled.parameter_names
+    index = {n: i for i, n in enumerate(names)}
+    given = [None] * len(names)
+    for name, value in (params or {}).items():
+        if name not in index:
+            raise UsageError(_unknown(name, names))
+        if name in compiled.constant_names:
+            raise UsageError(f"'{name}' is a constant; only parameters can be changed")
+        try:
+            given[index[name]] = float(value)
+        except (TypeError, ValueError):
+            raise UsageError(f"parameter '{name}' needs a number, not {value!r}") from None
+    return [float(v) for v in compiled.parameters(given)]
+
+
+def knowns(compiled, params: Optional[Mapping[str, float]] = None) -> list:
+    """The knowns vector that `bind` takes: parameters, then the discrete values."""
+    return resolve_parameters(compiled, params) + [float(v) for v in compiled.discrete_starts]
+
+
+def _unknown(name: str, names) -> str:
+    close = difflib.get_close_matches(name, names, n=3)
+    hint = f" (did you mean {', '.join(repr(c) for c in close)}?)" if close else ""
+    return f"the model has no parameter '{name}'{hint}"

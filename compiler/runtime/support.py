@@ -1,0 +1,118 @@
+"""Helpers that generated code calls: Modelica built-ins, Newton solvers, system failures.
+
+Kept free of scipy and sympy: generated code imports this module on every cache hit.
+"""
+from __future__ import annotations
+
+import math
+
+from pshev_dsl.diagnostics import SimulationError, Span
+
+NEWTON_MAX_ITER = 50
+NEWTON_XTOL = 1e-10  # relative step size that counts as converged ...
+NEWTON_ATOL = 1e-13  # ... plus this absolute floor (for solutions at zero)
+NEWTON_FTOL = 1e-12  # absolute residual that counts as converged outright
+
+
+def sign(x: float) -> float:
+    return 1.0 if x > 0 else (-1.0 if x < 0 else 0.0)
+
+
+def heaviside(x: float) -> float:
+    return 1.0 if x > 0 else (0.0 if x < 0 else 0.5)
+
+
+def _span(info):
+    span = info[3]
+    return Span(*span) if span else None
+
+
+def _fmt_time(t) -> str:
+    return "at initialization" if t is None else f"at time {t:.10g}"
+
+
+def singular(info, t) -> SimulationError:
+    """The error for a linear system whose matrix is singular at time t."""
+    kind, label, equations, _ = info
+    notes = tuple(f"equation: {e}" for e in equations)
+    return SimulationError(f"{label} is singular {_fmt_time(t)}", _span(info), notes)
+
+
+def no_convergence(info, t, z, r) -> SimulationError:
+    kind, label, equations, _ = info
+    notes = tuple(f"equation: {e}" for e in equations)
+    notes += (f"last iterate: {', '.join(f'{v:.6g}' for v in z)}; "
+              f"residuals: {', '.join(f'{v:.3g}' for v in r)}",)
+    return SimulationError(f"{label} did not converge {_fmt_time(t)} "
+                           f"(damped Newton, {NEWTON_MAX_ITER} iterations)", _span(info), notes)
+
+
+def newton1(f, store: list, args: tuple, info, t) -> float:
+    """Damped Newton for one unknown; f(z, *args) -> (residual, dresidual/dz)."""
+    z = store[0]
+    r, dr = f(z, *args)
+    for _ in range(NEWTON_MAX_ITER):
+        if abs(r) <= NEWTON_FTOL:
+            break
+        if dr == 0 or not math.isfinite(dr):
+            raise no_convergence(info, t, [z], [r])
+        dz = r / dr
+        lam = 1.0
+        while True:
+            zn = z - lam * dz
+            rn, drn = f(zn, *args)
+            if abs(rn) < (1.0 - 1e-4 * lam) * abs(r) or lam < 1e-3:
+                break
+            lam *= 0.5
+        z, r, dr = zn, rn, drn
+        if abs(lam * dz) <= NEWTON_XTOL * abs(z) + NEWTON_ATOL:
+            break
+    else:
+        raise no_convergence(info, t, [z], [r])
+    if not math.isfinite(z):
+        raise no_convergence(info, t, [z], [r])
+    store[0] = z
+    return z
+
+
+def newton(f, store: list, args: tuple, info, t) -> list:
+    """Damped Newton for n unknowns; f(z, *args) -> (residuals, Jacobian rows)."""
+    import numpy as np
+
+    z = np.array(store, dtype=float)
+    r, J = f(z.tolist(), *args)
+    r = np.asarray(r, dtype=float)
+    nr = float(np.max(np.abs(r)))
+    for _ in range(NEWTON_MAX_ITER):
+        if nr <= NEWTON_FTOL:
+            break
+        try:
+            dz = np.linalg.solve(np.asarray(J, dtype=float), r)
+        except np.linalg.LinAlgError:
+            raise no_convergence(info, t, z, r) from None
+        lam = 1.0
+        while True:
+            zn = z - lam * dz
+            rn, Jn = f(zn.tolist(), *args)
+            rn = np.asarray(rn, dtype=float)
+            nrn = float(np.max(np.abs(rn)))
+            if nrn < (1.0 - 1e-4 * lam) * nr or lam < 1e-3:
+                break
+            lam *= 0.5
+        z, r, J, nr = zn, rn, Jn, nrn
+        if np.all(np.abs(lam * dz) <= NEWTON_XTOL * np.abs(z) + NEWTON_ATOL):
+            break
+    else:
+        raise no_convergence(info, t, z, r)
+    if not np.all(np.isfinite(z)):
+        raise no_convergence(info, t, z, r)
+    out = z.tolist()
+    store[:] = out
+    return out
+
+
+def missing_parameter(names, i):
+    from pshev_dsl.diagnostics import UsageError
+
+    return UsageError(f"parameter '{names[i]}' has no value: give it a binding in the model "
+                      f"or a value with params={{'{names[i]}': ...}}")
