@@ -1,12 +1,14 @@
 """The parser: .pshev text -> `ast.StoredDefinition`, with syntax errors as `ParseError`s.
 
-The lark LALR parser is built once per process from grammar.lark (its tables are cached on
-disk by lark, so a new process only loads them).  `_ToAst` turns lark's tree into the frozen
-dataclasses of `ast.py`, each with its span; `syntax_errors.py` phrases lark's errors for people.
-No lark exception escapes from `parse_text` or `parse_file`.
+The lark LALR parser is built once per process from grammar.lark (lark caches its tables on
+disk, so a new process only loads them).  `_ToAst` runs inside the parser (lark's inline
+transformer: no intermediate tree) and builds the frozen dataclasses of `ast.py`, each with its
+span.  `_SyntaxContext` phrases lark's errors for people from the parser's stack.  No lark
+exception escapes from `parse_text` or `parse_file`.
 """
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 from . import ast
@@ -35,21 +37,16 @@ UNSUPPORTED_KEYWORDS = {
 def parse_text(text: str, file: str = "<string>") -> ast.StoredDefinition:
     """Parse the text of a .pshev file; raises ParseError for any syntax error."""
     register_source(file, text)
-    from lark.exceptions import LarkError, VisitError
+    from lark.exceptions import LarkError
 
     parser = _parser()
+    _TO_AST.file = file
     try:
-        tree = parser.parse(text)
+        return parser.parse(text)
     except _LexProblem as p:
         raise ParseError(p.message, p.span(file)) from None
     except LarkError as e:
         raise _phrase_lark_error(e, text, file) from None
-    try:
-        return _ToAst(file).transform(tree)
-    except VisitError as e:
-        if isinstance(e.orig_exc, ParseError):
-            raise e.orig_exc from None
-        raise
 
 
 def parse_file(path) -> ast.StoredDefinition:
@@ -113,12 +110,14 @@ def _parser():
         from lark import Lark
 
         _PARSER = Lark(_GRAMMAR_FILE.read_text(encoding="utf-8"), parser="lalr",
-                       lexer="contextual", propagate_positions=True, maybe_placeholders=True,
-                       cache=True, postlex=_TRACKER,
+                       lexer="contextual", maybe_placeholders=True,
+                       cache=True, postlex=_TRACKER, transformer=_TO_AST,
                        # NAME must come last: lark 1.3 chains a user callback after its
                        # keyword check with a closure over the loop variable.
                        lexer_callbacks={"UNTERMINATED_COMMENT": _unterminated_comment,
                                         "NAME": _reserve})
+        from lark import Token
+        _TOKEN.append(Token)
         _KEYWORD_TYPES.update(_keyword_types(_PARSER))
         _DISPLAY.update(_terminal_display(_PARSER))
     return _PARSER
@@ -389,16 +388,18 @@ class _SyntaxContext:
                 if _kind(v) == "NAME":
                     name = v.value
                 elif _kind(v) == "component_declaration":
-                    name = v.children[0].value
+                    name = v.value[0]
             if name is None:
                 return None
             return f"the declaration of '{name}'"
         return None
 
     def source_of(self, items) -> str:
-        start = _start_pos(items[0])
-        if start is None or self.prev is None:
+        begin = _begin(items[0])
+        if begin is None or self.prev is None:
             return ""
+        lines = self.text.splitlines(keepends=True)
+        start = sum(len(s) for s in lines[:begin[0] - 1]) + begin[1] - 1
         code = " ".join(self.text[start:self.prev.end_pos].split())
         return code if len(code) <= 40 else code[:37] + "..."
 
@@ -407,13 +408,15 @@ class _SyntaxContext:
         for i in range(len(self.stack) - 2, -1, -1):
             v = self.stack[i]
             if _kind(v) == "class_kind" and _kind(self.stack[i + 1]) == "NAME":
-                kind = " ".join(t.value for t in v.children)
+                kind = " ".join(t.value for t in v.value)
                 return kind, self.stack[i + 1].value, self.stack[i + 1].line
         return None
 
 
 def _kind(v) -> str:
-    """The token type or the rule name of a value on lark's stack."""
+    """The token type, or the kind of a parsed piece, of a value on lark's stack."""
+    if isinstance(v, _Part):
+        return v.kind
     return getattr(v, "type", None) or getattr(v, "data", None) or ""
 
 
@@ -422,551 +425,576 @@ def _is_boundary(v) -> bool:
     return k in _BOUNDARY_TOKENS or k == "class_kind" or k.startswith("__")
 
 
-def _start_pos(v):
-    if hasattr(v, "start_pos") and not hasattr(v, "meta"):
-        return v.start_pos
-    meta = getattr(v, "meta", None)
-    if meta is None or getattr(meta, "empty", True):
-        return None
-    return meta.start_pos
+# ------------------------------------------------------------------ spans
+def _begin(c):
+    """(line, col) where a child (token, AST node or _Part) begins, or None."""
+    line = getattr(c, "line", None)
+    if line is not None and not isinstance(c, Span):
+        return line, c.column
+    s = getattr(c, "span", None)
+    return (s.line, s.col) if s is not None else None
 
 
-# ------------------------------------------------------------------ tree -> AST
+def _finish(c):
+    line = getattr(c, "end_line", None)
+    if line is not None and not isinstance(c, Span):
+        return line, c.end_column
+    s = getattr(c, "span", None)
+    return (s.end_line, s.end_col) if s is not None else None
+
+
+class _Part:
+    """An intermediate result of the inline transformer: a kind, a value and a span."""
+
+    __slots__ = ("kind", "value", "span")
+
+    def __init__(self, kind, value, span=None):
+        self.kind, self.value, self.span = kind, value, span
+
+
+# ------------------------------------------------------------------ operators
+_LEVEL = {"or": 1, "and": 2, "<": 4, "<=": 4, ">": 4, ">=": 4, "==": 4, "<>": 4,
+          "+": 5, "-": 5, ".+": 5, ".-": 5, "*": 6, "/": 6, ".*": 6, "./": 6, "^": 7, ".^": 7}
+_NOT_LEVEL, _SIGN_LEVEL, _RELATION_LEVEL, _POWER_LEVEL = 3, 5, 4, 7
+_UNARY = {"-": "-", "+": "+", ".-": "-", ".+": "+", "not": "not"}
+
+
+class _Operators:
+    """Modelica precedence over the flat `operand (op operand)*` sequence of the grammar."""
+
+    def __init__(self, items, to_ast):
+        self.items, self.i, self.to_ast = items, 0, to_ast
+
+    def expression(self, level=1):
+        left = self.operand(level)
+        items = self.items
+        while self.i < len(items):
+            op = items[self.i]
+            op_level = _LEVEL[op.value]
+            if op_level < level:
+                break
+            self.i += 1
+            right = self.expression(op_level if op_level == _POWER_LEVEL else op_level + 1)
+            left = ast.BinaryOp(op.value, left, right, span=self.to_ast.span_of(left, right))
+            if op_level == _RELATION_LEVEL and self.i < len(items) \
+                    and _LEVEL[items[self.i].value] == _RELATION_LEVEL:
+                self.to_ast.error(f"comparisons cannot be chained: write '(a {op.value} b) and "
+                                  f"(b {items[self.i].value} c)'", items[self.i])
+        return left
+
+    def operand(self, level):
+        item = self.items[self.i]
+        self.i += 1
+        if not isinstance(item, _TOKEN[0]):
+            return item
+        word = item.value
+        limit, inner = ((_NOT_LEVEL, _RELATION_LEVEL) if word == "not"
+                        else (_SIGN_LEVEL, _SIGN_LEVEL + 1))
+        if level > limit:
+            before = self.items[self.i - 2].value
+            self.to_ast.error(f"'{word}' cannot follow '{before}': Modelica allows it only at "
+                              f"the start of an expression; write '{before} ({word} ...)'", item)
+        operand = self.expression(inner)
+        return ast.UnaryOp(_UNARY[word], operand, span=self.to_ast.span_of(item, operand))
+
+
+_TOKEN: list = []  # [lark.Token], filled when the parser is built
 _PREFIX_RANK = {"redeclare": 0, "final": 1, "inner": 2, "outer": 3, "replaceable": 4,
                 "encapsulated": 5, "partial": 6, "flow": 7, "stream": 7, "discrete": 8,
                 "parameter": 8, "constant": 8, "input": 9, "output": 9}
 _TYPE_PREFIXES = {"flow", "stream", "discrete", "parameter", "constant", "input", "output"}
-_UNARY = {"-": "-", "+": "+", ".-": "-", ".+": "+", "not": "not"}
+_CLASS_PREFIXES = {"final", "encapsulated", "partial"}
 _ESCAPES = {"'": "'", '"': '"', "?": "?", "\\": "\\", "a": "\a", "b": "\b", "f": "\f",
             "n": "\n", "r": "\r", "t": "\t", "v": "\v"}
 
 
-class _Section:
-    """What a section of a class body contributes (before it becomes a ClassDef)."""
-
-    def __init__(self, kind, items, protected=False, initial=False, meta=None):
-        self.kind, self.items, self.protected, self.initial = kind, items, protected, initial
-        self.meta = meta
-
-
-class _LongBody:
-    def __init__(self, name, description, sections, end_name):
-        self.name, self.description, self.sections, self.end_name = (name, description,
-                                                                     sections, end_name)
-
-
-class _ShortBody:
-    def __init__(self, name, prefixes, type_name, dims, modification, comment):
-        self.name, self.prefixes, self.type_name = name, prefixes, type_name
-        self.dims, self.modification, self.comment = dims, modification, comment
-
-
-class _Comment:
-    def __init__(self, description="", annotation=None):
-        self.description, self.annotation = description, annotation
-
-
-def _build_transformer():
-    from lark import Transformer, v_args
-
-    @v_args(meta=True)
-    class ToAst(Transformer):
-        """lark tree -> ast dataclasses; every method receives (meta, children)."""
-
-        def __init__(self, file):
-            super().__init__(visit_tokens=False)
-            self.file = file
-
-        # ---------------------------------------------------------- helpers
-        def span(self, meta) -> Span | None:
-            if getattr(meta, "empty", True):
-                return None
-            return Span(self.file, meta.line, meta.column, meta.end_line, meta.end_column)
-
-        def tspan(self, tok) -> Span:
-            return _token_span(self.file, tok)
-
-        def error(self, message, tok_or_span):
-            span = tok_or_span if isinstance(tok_or_span, Span) else self.tspan(tok_or_span)
-            raise ParseError(message, span)
-
-        # ---------------------------------------------------------- stored definition
-        def start(self, meta, ch):
-            within = None
-            classes = []
-            for c in ch:
-                if isinstance(c, tuple) and c and c[0] == "within":
-                    within = c[1]
-                else:
-                    classes.append(c)
-            return ast.StoredDefinition(tuple(classes), within, self.file, self.span(meta))
-
-        def within_clause(self, meta, ch):
-            return ("within", ch[0])
-
-        def stored_class(self, meta, ch):
-            prefixes, cls = ch
-            return self.apply_class_prefixes(prefixes, cls, allowed={"final", "encapsulated",
-                                                                     "partial"})
-
-        def element_class(self, meta, ch):
-            prefixes, cls = ch
-            return self.apply_class_prefixes(prefixes, cls, allowed={"final", "encapsulated",
-                                                                     "partial"})
-
-        def apply_class_prefixes(self, prefixes, cls, allowed):
-            words = self.check_order(prefixes)
-            for tok in prefixes:
-                if tok.value in _TYPE_PREFIXES:
-                    self.error(f"'{tok.value}' applies to components, not to classes", tok)
-                if tok.value not in allowed:
-                    self.error(f"'{tok.value}' classes are not supported by pshev", tok)
-            from dataclasses import replace
-            return replace(cls, final="final" in words, partial="partial" in words,
-                           encapsulated="encapsulated" in words)
-
-        # ---------------------------------------------------------- prefixes
-        def prefixes(self, meta, ch):
-            return list(ch)
-
-        def check_order(self, tokens) -> set:
-            seen: dict[int, object] = {}
-            last = -1
-            for tok in tokens:
-                rank = _PREFIX_RANK[tok.value]
-                if rank in seen:
-                    other = seen[rank].value
-                    if other == tok.value:
-                        self.error(f"'{tok.value}' is given twice", tok)
-                    self.error(f"'{other}' and '{tok.value}' cannot both be given", tok)
-                if rank < last:
-                    after = next(t.value for r, t in seen.items() if r == last)
-                    self.error(f"'{tok.value}' must come before '{after}'", tok)
-                seen[rank] = tok
-                last = rank
-            return {t.value for t in tokens}
-
-        def component_prefixes(self, tokens, allowed=None) -> ast.Prefixes:
-            words = self.check_order(tokens)
-            for tok in tokens:
-                if tok.value in ("encapsulated", "partial"):
-                    self.error(f"'{tok.value}' applies to classes, not to components", tok)
-                if allowed is not None and tok.value not in allowed:
-                    self.error(f"'{tok.value}' is not allowed here", tok)
-            variability = next((w for w in ("parameter", "constant", "discrete") if w in words),
-                               "")
-            causality = next((w for w in ("input", "output") if w in words), "")
-            return ast.Prefixes(variability=variability, causality=causality,
-                                flow="flow" in words, stream="stream" in words,
-                                final="final" in words, inner="inner" in words,
-                                outer="outer" in words, replaceable="replaceable" in words,
-                                redeclare="redeclare" in words)
-
-        # ---------------------------------------------------------- classes
-        def class_kind(self, meta, ch):
-            return ch  # the keyword tokens
-
-        def class_definition(self, meta, ch):
-            kind_tokens, body = ch
-            kind = kind_tokens[-1].value
-            expandable = kind_tokens[0].value == "expandable"
-            if isinstance(body, _ShortBody):
-                return self.short_class_def(meta, kind, expandable, body)
-            return self.long_class_def(meta, kind, kind_tokens, expandable, body)
-
-        def long_class_def(self, meta, kind, kind_tokens, expandable, body):
-            name = body.name.value
-            if body.end_name.value != name:
-                self.error(f"'end {body.end_name.value}' does not match "
-                           f"'{' '.join(t.value for t in kind_tokens)} {name}'", body.end_name)
-            elements, equations, initial_eqs, algorithms, annotations = [], [], [], [], []
-            for sec in body.sections:
-                for item in sec.items:
-                    if isinstance(item, ast.Modification):
-                        annotations.append(item)
-                    elif sec.kind == "elements":
-                        elements.extend(self.mark_protected(item, sec.protected))
-                    elif sec.kind == "equations":
-                        (initial_eqs if sec.initial else equations).append(item)
-                if sec.kind == "algorithm":
-                    statements = tuple(i for i in sec.items if not isinstance(i, ast.Modification))
-                    algorithms.append(ast.Algorithm(statements, sec.initial, self.span(sec.meta)))
-            return ast.ClassDef(name=name, kind=kind, elements=tuple(elements),
-                                equations=tuple(equations), initial_equations=tuple(initial_eqs),
-                                algorithms=tuple(algorithms), expandable=expandable,
-                                description=body.description or "",
-                                annotation=_merge_annotations(annotations),
-                                span=self.span(meta))
-
-        def mark_protected(self, item, protected):
-            from dataclasses import replace
-            items = item if isinstance(item, list) else [item]
-            if not protected:
-                return items
-            return [replace(i, protected=True) if isinstance(i, (ast.Component, ast.Extends))
-                    else i for i in items]
-
-        def short_class_def(self, meta, kind, expandable, body):
-            prefixes = self.component_prefixes(body.prefixes, allowed=_TYPE_PREFIXES)
-            base = ast.Extends(body.type_name, body.modification, span=body.type_name.span)
-            return ast.ClassDef(name=body.name.value, kind=kind, elements=(base,),
-                                expandable=expandable, description=body.comment.description,
-                                annotation=body.comment.annotation, short_prefixes=prefixes,
-                                short_dims=body.dims, span=self.span(meta))
-
-        def long_class(self, meta, ch):
-            name, description, composition, end_name = ch
-            return _LongBody(name, description, composition, end_name)
-
-        def short_class(self, meta, ch):
-            name, prefixes, type_name, dims, cmod, comment = ch
-            mod = cmod if cmod is not None else None
-            return _ShortBody(name, prefixes, type_name, tuple(dims or ()), mod, comment)
-
-        def composition(self, meta, ch):
-            return list(ch)
-
-        def element_list(self, meta, ch):
-            return _Section("elements", list(ch), meta=meta)
-
-        def public_section(self, meta, ch):
-            return ch[0]
-
-        def protected_section(self, meta, ch):
-            sec = ch[0]
-            sec.protected = True
-            return sec
-
-        def equation_section(self, meta, ch):
-            initial = ch[0].type == "INITIAL_EQUATION"
-            return _Section("equations", list(ch[1:]), initial=initial, meta=meta)
-
-        def algorithm_section(self, meta, ch):
-            initial = ch[0].type == "INITIAL_ALGORITHM"
-            return _Section("algorithm", list(ch[1:]), initial=initial, meta=meta)
-
-        # ---------------------------------------------------------- imports and extends
-        def import_alias(self, meta, ch):
-            alias, name, _ = ch
-            return ast.Import(name, alias=alias.value, span=self.span(meta))
-
-        def import_plain(self, meta, ch):
-            return ast.Import(ch[0], span=self.span(meta))
-
-        def import_wildcard(self, meta, ch):
-            return ast.Import(ch[0], wildcard=True, span=self.span(meta))
-
-        def import_names(self, meta, ch):
-            names = tuple(t.value for t in ch[1:-1])
-            return ast.Import(ch[0], names=names, span=self.span(meta))
-
-        def extends_clause(self, meta, ch):
-            name, cmod, _annotation = ch
-            return ast.Extends(name, cmod, span=self.span(meta))
-
-        def name(self, meta, ch):
-            if len(ch) == 1:
-                return ch[0].value
-            return f"{ch[0]}.{ch[1].value}"
-
-        def type_specifier(self, meta, ch):
-            return self.type_ref(meta, ch[0], False)
-
-        def global_type_specifier(self, meta, ch):
-            return self.type_ref(meta, ch[0], True)
-
-        def type_ref(self, meta, dotted, global_):
-            parts = tuple(ast.RefPart(p) for p in dotted.split("."))
-            return ast.ComponentRef(parts, global_, span=self.span(meta))
-
-        # ---------------------------------------------------------- components
-        def component_clause(self, meta, ch):
-            prefixes = self.component_prefixes(ch[0])
-            type_name, type_dims = ch[1], tuple(ch[2] or ())
-            out = []
-            for decl in ch[3:]:
-                name, dims, mod, cond, comment, span = decl
-                out.append(ast.Component(name=name, type_name=type_name, prefixes=prefixes,
-                                         dims=type_dims + dims, modification=mod,
-                                         condition=cond, description=comment.description,
-                                         annotation=comment.annotation, span=span))
-            return out
-
-        def component_declaration(self, meta, ch):
-            name, dims, mod, cond, comment = ch
-            span = self.tspan(name)
-            return (name.value, tuple(dims or ()), mod, cond, comment, span)
-
-        def condition(self, meta, ch):
-            return ch[0]
-
-        # ---------------------------------------------------------- modifications
-        def modification(self, meta, ch):
-            cmod, value = ch
-            return ast.Modification(cmod.arguments, value, span=self.span(meta))
-
-        def binding(self, meta, ch):
-            return ast.Modification((), ch[0], span=self.span(meta))
-
-        def class_modification(self, meta, ch):
-            args = tuple(c for c in ch if c is not None)
-            return ast.Modification(args, None, span=self.span(meta))
-
-        def element_modification(self, meta, ch):
-            each, final, name, mod, description = ch
-            return ast.ElementModification(name, mod, each=each is not None,
-                                           final=final is not None,
-                                           description=description or "",
-                                           span=self.span(meta))
-
-        def element_redeclaration(self, meta, ch):
-            each, prefix_toks, type_name, type_dims, name, dims, mod, comment = ch
-            prefixes = self.component_prefixes(prefix_toks, allowed=_TYPE_PREFIXES | {"final"})
-            comp = ast.Component(name=name.value, type_name=type_name,
-                                 prefixes=_with_redeclare(prefixes),
-                                 dims=tuple(type_dims or ()) + tuple(dims or ()),
-                                 modification=mod, description=comment.description,
-                                 annotation=comment.annotation, span=self.tspan(name))
-            return ast.Redeclaration(comp, each=each is not None, final=prefixes.final,
-                                     span=self.span(meta))
-
-        def annotation(self, meta, ch):
-            mod = ch[0]
-            return ast.Modification(mod.arguments, None, span=self.span(meta))
-
-        def comment(self, meta, ch):
-            description, annotation = ch
-            return _Comment(description or "", annotation)
-
-        def description(self, meta, ch):
-            return "".join(self.string_value(t) for t in ch)
-
-        def string_value(self, tok) -> str:
-            raw = tok.value[1:-1]
-            if "\\" not in raw:
-                return raw
-            out, i = [], 0
-            while i < len(raw):
-                c = raw[i]
-                if c != "\\":
-                    out.append(c)
-                    i += 1
-                    continue
-                esc = raw[i + 1]
-                if esc not in _ESCAPES:
-                    line = tok.line + raw[:i].count("\n")
-                    col = (i - raw.rfind("\n", 0, i)) if "\n" in raw[:i] else tok.column + 1 + i
-                    self.error(f"unknown escape sequence '\\{esc}' in a string "
-                               "(known: \\\" \\' \\\\ \\n \\t \\r \\a \\b \\f \\v \\?)",
-                               Span(self.file, line, col, line, col + 2))
-                out.append(_ESCAPES[esc])
-                i += 2
-            return "".join(out)
-
-        # ---------------------------------------------------------- equations
-        def equation(self, meta, ch):
-            return ch[0]
-
-        def eq_simple(self, meta, ch):
-            lhs, rhs = ch
-            if rhs is not None:
-                return ast.EqSimple(lhs, rhs, span=self.span(meta))
-            if isinstance(lhs, ast.Call):
-                return ast.EqCall(lhs, span=self.span(meta))
-            self.error("this equation has no '=' (only a function call such as assert(...) "
-                       "may stand alone)", lhs.span or self.span(meta))
-
-        def eq_block(self, meta, ch):
-            return tuple(ch)
-
-        def if_equation(self, meta, ch):
-            branches, else_ = self.if_parts(ch)
-            return ast.EqIf(branches, else_, span=self.span(meta))
-
-        def if_parts(self, ch):
-            branches = [(ch[0], ch[1])]
-            branches.extend(ch[2:-1])
-            else_ = ch[-1] if ch[-1] is not None else ()
-            return tuple(branches), else_
-
-        def elseif_equation(self, meta, ch):
-            return (ch[0], ch[1])
-
-        elsewhen_equation = elseif_equation
-        elseif_statement = elseif_equation
-        elsewhen_statement = elseif_equation
-        elseif_expression = elseif_equation
-
-        def for_equation(self, meta, ch):
-            return ast.EqFor(ch[0], ch[1], span=self.span(meta))
-
-        def connect_clause(self, meta, ch):
-            return ast.EqConnect(ch[0], ch[1], span=self.span(meta))
-
-        def when_equation(self, meta, ch):
-            branches = ((ch[0], ch[1]),) + tuple(ch[2:])
-            return ast.EqWhen(branches, span=self.span(meta))
-
-        def for_indices(self, meta, ch):
-            return tuple(ch)
-
-        def for_index(self, meta, ch):
-            return (ch[0].value, ch[1])
-
-        # ---------------------------------------------------------- statements
-        def statement(self, meta, ch):
-            return ch[0]
-
-        def st_assign(self, meta, ch):
-            return ast.StAssign(ch[0], ch[1], span=self.span(meta))
-
-        def st_call(self, meta, ch):
-            call = self.make_call(meta, ch[0], ch[1])
-            return ast.StCall(call, span=self.span(meta))
-
-        def st_tuple_assign(self, meta, ch):
-            *targets, func, args = ch
-            call = self.make_call(meta, func, args, span=Span(self.file, func.span.line,
-                                                              func.span.col, meta.end_line,
-                                                              meta.end_column))
-            return ast.StTupleAssign(tuple(targets), call, span=self.span(meta))
-
-        def st_break(self, meta, ch):
-            return ast.StBreak(span=self.span(meta))
-
-        def st_return(self, meta, ch):
-            return ast.StReturn(span=self.span(meta))
-
-        def st_block(self, meta, ch):
-            return tuple(ch)
-
-        def if_statement(self, meta, ch):
-            branches, else_ = self.if_parts(ch)
-            return ast.StIf(branches, else_, span=self.span(meta))
-
-        def for_statement(self, meta, ch):
-            return ast.StFor(ch[0], ch[1], span=self.span(meta))
-
-        def while_statement(self, meta, ch):
-            return ast.StWhile(ch[0], ch[1], span=self.span(meta))
-
-        def when_statement(self, meta, ch):
-            branches = ((ch[0], ch[1]),) + tuple(ch[2:])
-            return ast.StWhen(branches, span=self.span(meta))
-
-        # ---------------------------------------------------------- expressions
-        def if_expression(self, meta, ch):
-            branches = ((ch[0], ch[1]),) + tuple(ch[2:-1])
-            return ast.IfExpr(branches, ch[-1], span=self.span(meta))
-
-        def range(self, meta, ch):
-            return ast.Range(ch[0], None, ch[1], span=self.span(meta))
-
-        def range3(self, meta, ch):
-            return ast.Range(ch[0], ch[1], ch[2], span=self.span(meta))
-
-        def binary(self, meta, ch):
-            left, op, right = ch
-            return ast.BinaryOp(op.value, left, right, span=self.span(meta))
-
-        def unary(self, meta, ch):
-            op, operand = ch
-            return ast.UnaryOp(_UNARY[op.value], operand, span=self.span(meta))
-
-        def number(self, meta, ch):
-            text = ch[0].value
-            value = int(text) if text.isdigit() else float(text)
-            return ast.Number(value, span=self.span(meta))
-
-        def string(self, meta, ch):
-            return ast.String(self.string_value(ch[0]), span=self.span(meta))
-
-        def true(self, meta, ch):
-            return ast.Boolean(True, span=self.span(meta))
-
-        def false(self, meta, ch):
-            return ast.Boolean(False, span=self.span(meta))
-
-        def end(self, meta, ch):
-            return ast.End(span=self.span(meta))
-
-        def colon(self, meta, ch):
-            return ast.Colon(span=self.span(meta))
-
-        def call(self, meta, ch):
-            return self.make_call(meta, ch[0], ch[1])
-
-        def der_call(self, meta, ch):
-            return self.builtin_call(meta, "der", ch[0])
-
-        def initial_call(self, meta, ch):
-            return self.builtin_call(meta, "initial", ch[0])
-
-        def builtin_call(self, meta, name, args):
-            word = Span(self.file, meta.line, meta.column, meta.line, meta.column + len(name))
-            func = ast.ComponentRef((ast.RefPart(name, span=word),), span=word)
-            return self.make_call(meta, func, args)
-
-        def make_call(self, meta, func, args, span=None):
-            positional, named = args
-            return ast.Call(func, positional, named, span=span or self.span(meta))
-
-        def call_args(self, meta, ch):
-            positional, named = [], []
-            for arg in ch:
-                if arg is None:
-                    continue
-                if isinstance(arg, tuple):
-                    if any(n == arg[0] for n, _ in named):
-                        self.error(f"argument '{arg[0]}' is given twice", arg[2])
-                    named.append(arg[:2])
-                elif named:
-                    self.error("a positional argument cannot follow a named argument",
-                               arg.span or self.span(meta))
-                else:
-                    positional.append(arg)
-            return (tuple(positional), tuple(named))
-
-        def reduction_args(self, meta, ch):
-            expr, indices = ch
-            span = self.span(meta)
-            return ((ast.Comprehension(expr, indices, span=span),), ())
-
-        def named_argument(self, meta, ch):
-            name, value = ch
-            return (name.value, value, self.tspan(name))
-
-        def matrix(self, meta, ch):
-            return ast.MatrixLit(tuple(ch), span=self.span(meta))
-
-        def expression_list(self, meta, ch):
-            return tuple(ch)
-
-        def array(self, meta, ch):
-            return ast.ArrayLit(tuple(ch), span=self.span(meta))
-
-        def comprehension(self, meta, ch):
-            return ast.Comprehension(ch[0], ch[1], span=self.span(meta))
-
-        def cref(self, meta, ch):
-            return ast.ComponentRef(tuple(ch), False, span=self.span(meta))
-
-        def global_cref(self, meta, ch):
-            return ast.ComponentRef(tuple(ch), True, span=self.span(meta))
-
-        def cref_part(self, meta, ch):
-            name, subs = ch
-            return ast.RefPart(name.value, tuple(subs or ()), span=self.span(meta))
-
-        def array_subscripts(self, meta, ch):
-            return tuple(ch)
-
-    return ToAst
-
-
-def _with_redeclare(prefixes: ast.Prefixes) -> ast.Prefixes:
-    from dataclasses import replace
-    return replace(prefixes, redeclare=True)
+# ------------------------------------------------------------------ parse actions -> AST
+class _ToAst:
+    """lark inline transformer: one method per rule (or alias), called with its children."""
+
+    def __init__(self):
+        self.file = "<string>"
+
+    # ---------------------------------------------------------- helpers
+    def span(self, ch) -> Span | None:
+        first = last = None
+        for c in ch:
+            first = _begin(c)
+            if first is not None:
+                break
+        if first is None:
+            return None
+        for c in reversed(ch):
+            last = _finish(c)
+            if last is not None:
+                break
+        return Span(self.file, first[0], first[1], last[0], last[1])
+
+    def span_of(self, a, b) -> Span | None:
+        return self.span((a, b))
+
+    def error(self, message, where):
+        span = where if isinstance(where, Span) else _token_span(self.file, where)
+        raise ParseError(message, span)
+
+    # ---------------------------------------------------------- stored definition
+    def start(self, ch):
+        within = None
+        classes = []
+        for c in ch:
+            if isinstance(c, _Part):
+                within = c.value
+            else:
+                classes.append(c)
+        return ast.StoredDefinition(tuple(classes), within, self.file, self.span(ch))
+
+    def within_clause(self, ch):
+        return _Part("within", ch[0].value if ch[0] is not None else None)
+
+    def stored_class(self, ch):
+        return self.apply_class_prefixes(ch[0], ch[1])
+
+    element_class = stored_class
+
+    def apply_class_prefixes(self, prefixes, cls):
+        tokens = prefixes.value
+        if not tokens:
+            return cls
+        words = self.check_order(tokens)
+        for tok in tokens:
+            if tok.value in _TYPE_PREFIXES:
+                self.error(f"'{tok.value}' applies to components, not to classes", tok)
+            if tok.value not in _CLASS_PREFIXES:
+                self.error(f"'{tok.value}' classes are not supported by pshev", tok)
+        return replace(cls, final="final" in words, partial="partial" in words,
+                       encapsulated="encapsulated" in words,
+                       span=self.span_of(prefixes, cls))
+
+    # ---------------------------------------------------------- prefixes
+    def prefixes(self, ch):
+        return _Part("prefixes", ch, self.span(ch))
+
+    def check_order(self, tokens) -> set:
+        seen: dict[int, object] = {}
+        last = -1
+        for tok in tokens:
+            rank = _PREFIX_RANK[tok.value]
+            if rank in seen:
+                other = seen[rank].value
+                if other == tok.value:
+                    self.error(f"'{tok.value}' is given twice", tok)
+                self.error(f"'{other}' and '{tok.value}' cannot both be given", tok)
+            if rank < last:
+                self.error(f"'{tok.value}' must come before '{seen[last].value}'", tok)
+            seen[rank] = tok
+            last = rank
+        return {t.value for t in tokens}
+
+    def component_prefixes(self, tokens, allowed=None) -> ast.Prefixes:
+        if not tokens:
+            return _NO_PREFIXES
+        words = self.check_order(tokens)
+        for tok in tokens:
+            if tok.value in ("encapsulated", "partial"):
+                self.error(f"'{tok.value}' applies to classes, not to components", tok)
+            if allowed is not None and tok.value not in allowed:
+                self.error(f"'{tok.value}' is not allowed here", tok)
+        variability = next((w for w in ("parameter", "constant", "discrete") if w in words), "")
+        causality = next((w for w in ("input", "output") if w in words), "")
+        return ast.Prefixes(variability=variability, causality=causality,
+                            flow="flow" in words, stream="stream" in words,
+                            final="final" in words, inner="inner" in words,
+                            outer="outer" in words, replaceable="replaceable" in words,
+                            redeclare="redeclare" in words)
+
+    # ---------------------------------------------------------- classes
+    def class_kind(self, ch):
+        return _Part("class_kind", ch, self.span(ch))
+
+    def class_definition(self, ch):
+        kind_part, body = ch
+        kind_tokens = kind_part.value
+        kind = kind_tokens[-1].value
+        expandable = kind_tokens[0].value == "expandable"
+        span = self.span(ch)
+        if body.kind == "short_class":
+            return self.short_class_def(span, kind, expandable, body.value)
+        return self.long_class_def(span, kind_tokens, expandable, body.value)
+
+    def long_class_def(self, span, kind_tokens, expandable, body):
+        name_tok, description, sections, end_tok = body
+        name = name_tok.value
+        if end_tok.value != name:
+            written = " ".join(t.value for t in kind_tokens)
+            self.error(f"'end {end_tok.value}' does not match '{written} {name}'", end_tok)
+        elements, equations, initial_eqs, algorithms, annotations = [], [], [], [], []
+        for sec in sections:
+            kind, items, flag = sec.value
+            for item in items:
+                if isinstance(item, ast.Modification):
+                    annotations.append(item)
+                elif kind == "elements":
+                    elements.extend(_protect(item) if flag else _as_list(item))
+                elif kind == "equations":
+                    (initial_eqs if flag else equations).append(item)
+            if kind == "algorithm":
+                statements = tuple(i for i in items if not isinstance(i, ast.Modification))
+                algorithms.append(ast.Algorithm(statements, flag, sec.span))
+        return ast.ClassDef(name=name, kind=kind_tokens[-1].value, elements=tuple(elements),
+                            equations=tuple(equations), initial_equations=tuple(initial_eqs),
+                            algorithms=tuple(algorithms), expandable=expandable,
+                            description=description.value if description else "",
+                            annotation=_merge_annotations(annotations), span=span)
+
+    def short_class_def(self, span, kind, expandable, body):
+        name_tok, prefixes, type_part, dims, cmod, comment = body
+        short_prefixes = self.component_prefixes(prefixes.value, allowed=_TYPE_PREFIXES)
+        base = ast.Extends(type_part.value, cmod, span=self.span((type_part, cmod)))
+        description, annotation = comment.value
+        return ast.ClassDef(name=name_tok.value, kind=kind, elements=(base,),
+                            expandable=expandable, description=description,
+                            annotation=annotation, short_prefixes=short_prefixes,
+                            short_dims=dims.value if dims else (), span=span)
+
+    def long_class(self, ch):
+        return _Part("long_class", ch, self.span(ch))
+
+    def short_class(self, ch):
+        return _Part("short_class", ch, self.span(ch))
+
+    def composition(self, ch):
+        return ch
+
+    def element_list(self, ch):
+        return _Part("section", ("elements", ch, False), self.span(ch))
+
+    def public_section(self, ch):
+        return ch[0]
+
+    def protected_section(self, ch):
+        sec = ch[0]
+        return _Part("section", ("elements", sec.value[1], True), sec.span)
+
+    def equation_section(self, ch):
+        items = [c for c in ch[1:]]
+        return _Part("section", ("equations", items, ch[0].type == "INITIAL_EQUATION"),
+                     self.span(ch))
+
+    def algorithm_section(self, ch):
+        items = [c for c in ch[1:]]
+        return _Part("section", ("algorithm", items, ch[0].type == "INITIAL_ALGORITHM"),
+                     self.span(ch))
+
+    # ---------------------------------------------------------- imports and extends
+    def import_alias(self, ch):
+        return ast.Import(ch[2].value, alias=ch[1].value, span=self.span(ch))
+
+    def import_plain(self, ch):
+        return ast.Import(ch[1].value, span=self.span(ch))
+
+    def import_wildcard(self, ch):
+        return ast.Import(ch[1].value, wildcard=True, span=self.span(ch))
+
+    def import_names(self, ch):
+        names = tuple(t.value for t in ch[2:-2])
+        return ast.Import(ch[1].value, names=names, span=self.span(ch))
+
+    def extends_clause(self, ch):
+        return ast.Extends(ch[1].value, ch[2], span=self.span(ch[:3]))
+
+    def name(self, ch):
+        if len(ch) == 1:
+            return _Part("name", ch[0].value, _token_span(self.file, ch[0]))
+        return _Part("name", f"{ch[0].value}.{ch[1].value}", self.span(ch))
+
+    def type_specifier(self, ch, global_=False):
+        part = ch[0]
+        parts = tuple(ast.RefPart(p) for p in part.value.split("."))
+        return _Part("type_specifier", ast.ComponentRef(parts, global_, span=part.span),
+                     part.span)
+
+    def global_type_specifier(self, ch):
+        return self.type_specifier(ch, True)
+
+    # ---------------------------------------------------------- components
+    def component_clause(self, ch):
+        prefixes = self.component_prefixes(ch[0].value)
+        type_name = ch[1].value
+        type_dims = ch[2].value if ch[2] is not None else ()
+        out = []
+        for decl in ch[3:]:
+            name, dims, mod, cond, comment = decl.value
+            description, annotation = comment.value
+            out.append(ast.Component(name=name, type_name=type_name, prefixes=prefixes,
+                                     dims=type_dims + dims, modification=mod, condition=cond,
+                                     description=description, annotation=annotation,
+                                     span=decl.span))
+        return out
+
+    def component_declaration(self, ch):
+        name, dims, mod, cond, comment = ch
+        value = (name.value, dims.value if dims else (), mod, cond, comment)
+        return _Part("component_declaration", value, _token_span(self.file, name))
+
+    def condition(self, ch):
+        return ch[0]
+
+    # ---------------------------------------------------------- modifications
+    def modification(self, ch):
+        cmod, value = ch
+        return ast.Modification(cmod.arguments, value, span=self.span(ch))
+
+    def binding(self, ch):
+        return ast.Modification((), ch[0], span=ch[0].span)
+
+    def class_modification(self, ch):
+        args = tuple(c for c in ch[1:-1] if c is not None)
+        return ast.Modification(args, None, span=self.span(ch))
+
+    def element_modification(self, ch):
+        each, final, name, mod, description = ch
+        return ast.ElementModification(name.value, mod, each=each is not None,
+                                       final=final is not None,
+                                       description=description.value if description else "",
+                                       span=self.span(ch))
+
+    def element_redeclaration(self, ch):
+        _, each, prefix_part, type_part, type_dims, name, dims, mod, comment = ch
+        prefixes = self.component_prefixes(prefix_part.value,
+                                           allowed=_TYPE_PREFIXES | {"final"})
+        description, annotation = comment.value
+        dims = (type_dims.value if type_dims else ()) + (dims.value if dims else ())
+        comp = ast.Component(name=name.value, type_name=type_part.value,
+                             prefixes=replace(prefixes, redeclare=True), dims=dims,
+                             modification=mod, description=description, annotation=annotation,
+                             span=_token_span(self.file, name))
+        return ast.Redeclaration(comp, each=each is not None, final=prefixes.final,
+                                 span=self.span(ch))
+
+    def annotation(self, ch):
+        return ast.Modification(ch[1].arguments, None, span=self.span(ch))
+
+    def comment(self, ch):
+        description, annotation = ch
+        return _Part("comment", (description.value if description else "", annotation))
+
+    def description(self, ch):
+        return _Part("description", "".join(self.string_value(t) for t in ch), self.span(ch))
+
+    def string_value(self, tok) -> str:
+        raw = tok.value[1:-1]
+        if "\\" not in raw:
+            return raw
+        out, i = [], 0
+        while i < len(raw):
+            c = raw[i]
+            if c != "\\":
+                out.append(c)
+                i += 1
+                continue
+            esc = raw[i + 1]
+            if esc not in _ESCAPES:
+                self.bad_escape(tok, raw, i)
+            out.append(_ESCAPES[esc])
+            i += 2
+        return "".join(out)
+
+    def bad_escape(self, tok, raw, i):
+        before = raw[:i]
+        line = tok.line + before.count("\n")
+        col = i - before.rfind("\n") if "\n" in before else tok.column + 1 + i
+        self.error(f"unknown escape sequence '\\{raw[i + 1]}' in a string "
+                   "(known: \\\" \\' \\\\ \\n \\t \\r \\a \\b \\f \\v \\?)",
+                   Span(self.file, line, col, line, col + 2))
+
+    # ---------------------------------------------------------- equations
+    def equation(self, ch):
+        return ch[0]
+
+    def eq_simple(self, ch):
+        lhs, rhs = ch
+        if rhs is not None:
+            return ast.EqSimple(lhs, rhs, span=self.span(ch))
+        if isinstance(lhs, ast.Call):
+            return ast.EqCall(lhs, span=lhs.span)
+        self.error("this equation has no '=' (only a function call such as assert(...) may "
+                   "stand alone)", lhs.span)
+
+    def eq_block(self, ch):
+        return tuple(ch)
+
+    st_block = eq_block
+    for_indices = eq_block
+
+    def if_equation(self, ch):
+        branches = ((ch[1], ch[2]),) + tuple(ch[3:-2])
+        return ast.EqIf(branches, ch[-2] or (), span=self.span(ch))
+
+    def elseif_equation(self, ch):
+        return (ch[0], ch[1])
+
+    elsewhen_equation = elseif_equation
+    elseif_statement = elseif_equation
+    elsewhen_statement = elseif_equation
+    elseif_expression = elseif_equation
+
+    def for_equation(self, ch):
+        return ast.EqFor(ch[1], ch[2], span=self.span(ch))
+
+    def connect_clause(self, ch):
+        return ast.EqConnect(ch[1], ch[2], span=self.span(ch))
+
+    def when_equation(self, ch):
+        branches = ((ch[1], ch[2]),) + tuple(ch[3:-1])
+        return ast.EqWhen(branches, span=self.span(ch))
+
+    def for_index(self, ch):
+        return (ch[0].value, ch[1])
+
+    # ---------------------------------------------------------- statements
+    def statement(self, ch):
+        return ch[0]
+
+    def st_assign(self, ch):
+        return ast.StAssign(ch[0], ch[1], span=self.span(ch))
+
+    def st_call(self, ch):
+        return ast.StCall(self.call(ch), span=self.span(ch))
+
+    def st_tuple_assign(self, ch):
+        targets = tuple(ch[1:-2])
+        return ast.StTupleAssign(targets, self.call(ch[-2:]), span=self.span(ch))
+
+    def st_break(self, ch):
+        return ast.StBreak(span=self.span(ch))
+
+    def st_return(self, ch):
+        return ast.StReturn(span=self.span(ch))
+
+    def if_statement(self, ch):
+        branches = ((ch[1], ch[2]),) + tuple(ch[3:-2])
+        return ast.StIf(branches, ch[-2] or (), span=self.span(ch))
+
+    def for_statement(self, ch):
+        return ast.StFor(ch[1], ch[2], span=self.span(ch))
+
+    def while_statement(self, ch):
+        return ast.StWhile(ch[1], ch[2], span=self.span(ch))
+
+    def when_statement(self, ch):
+        branches = ((ch[1], ch[2]),) + tuple(ch[3:-1])
+        return ast.StWhen(branches, span=self.span(ch))
+
+    # ---------------------------------------------------------- expressions
+    def if_expression(self, ch):
+        branches = ((ch[1], ch[2]),) + tuple(ch[3:-1])
+        return ast.IfExpr(branches, ch[-1], span=self.span(ch))
+
+    def range(self, ch):
+        return ast.Range(ch[0], None, ch[1], span=self.span(ch))
+
+    def range3(self, ch):
+        return ast.Range(ch[0], ch[1], ch[2], span=self.span(ch))
+
+    def operation(self, ch):
+        return _Operators(ch, self).expression()
+
+    def number(self, ch):
+        text = ch[0].value
+        value = int(text) if text.isdigit() else float(text)
+        return ast.Number(value, span=_token_span(self.file, ch[0]))
+
+    def string(self, ch):
+        return ast.String(self.string_value(ch[0]), span=_token_span(self.file, ch[0]))
+
+    def true(self, ch):
+        return ast.Boolean(True, span=_token_span(self.file, ch[0]))
+
+    def false(self, ch):
+        return ast.Boolean(False, span=_token_span(self.file, ch[0]))
+
+    def end(self, ch):
+        return ast.End(span=_token_span(self.file, ch[0]))
+
+    def colon(self, ch):
+        return ast.Colon(span=_token_span(self.file, ch[0]))
+
+    def call(self, ch):
+        func, args = ch
+        if not isinstance(func, ast.ComponentRef):  # `der` or `initial`
+            span = _token_span(self.file, func)
+            func = ast.ComponentRef((ast.RefPart(func.value, span=span),), span=span)
+        positional, named = args.value
+        return ast.Call(func, positional, named, span=self.span(ch))
+
+    der_call = call
+    initial_call = call
+
+    def call_args(self, ch):
+        positional, named = [], []
+        for arg in ch[:-1]:
+            if arg is None:
+                continue
+            if isinstance(arg, _Part):
+                name, value = arg.value
+                if any(n == name for n, _ in named):
+                    self.error(f"argument '{name}' is given twice", arg.span)
+                named.append((name, value))
+            elif named:
+                self.error("a positional argument cannot follow a named argument", arg.span)
+            else:
+                positional.append(arg)
+        return _Part("call_args", (tuple(positional), tuple(named)), self.span(ch))
+
+    def reduction_args(self, ch):
+        expr, indices, _ = ch
+        comp = ast.Comprehension(expr, indices, span=self.span(ch[:1]))
+        return _Part("call_args", ((comp,), ()), self.span(ch))
+
+    def named_argument(self, ch):
+        name, value = ch
+        return _Part("named", (name.value, value), _token_span(self.file, name))
+
+    def matrix(self, ch):
+        return ast.MatrixLit(tuple(ch[1:-1]), span=self.span(ch))
+
+    def expression_list(self, ch):
+        return tuple(ch)
+
+    def array(self, ch):
+        return ast.ArrayLit(tuple(ch[1:-1]), span=self.span(ch))
+
+    def comprehension(self, ch):
+        return ast.Comprehension(ch[1], ch[2], span=self.span(ch))
+
+    def cref(self, ch):
+        return ast.ComponentRef(tuple(ch), False, span=self.span(ch))
+
+    def global_cref(self, ch):
+        return ast.ComponentRef(tuple(ch), True, span=self.span(ch))
+
+    def cref_part(self, ch):
+        name, subs = ch
+        if subs is None:
+            return ast.RefPart(name.value, (), span=_token_span(self.file, name))
+        return ast.RefPart(name.value, subs.value, span=self.span(ch))
+
+    def array_subscripts(self, ch):
+        return _Part("subscripts", tuple(ch[:-1]), self.span(ch))
+
+
+_NO_PREFIXES = ast.Prefixes()
+_TO_AST = _ToAst()
+
+
+def _as_list(item):
+    return item if isinstance(item, list) else [item]
+
+
+def _protect(item):
+    """Elements of a `protected` section: components and extends get protected=True."""
+    return [replace(i, protected=True) if isinstance(i, (ast.Component, ast.Extends)) else i
+            for i in _as_list(item)]
 
 
 def _merge_annotations(annotations):
@@ -977,17 +1005,3 @@ def _merge_annotations(annotations):
         return annotations[0]
     args = tuple(a for ann in annotations for a in ann.arguments)
     return ast.Modification(args, None, span=annotations[0].span)
-
-
-class _LazyToAst:
-    """Build the transformer class on first use, so importing parser.py stays cheap."""
-
-    cls = None
-
-    def __call__(self, file):
-        if _LazyToAst.cls is None:
-            _LazyToAst.cls = _build_transformer()
-        return _LazyToAst.cls(file)
-
-
-_ToAst = _LazyToAst()
