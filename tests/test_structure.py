@@ -183,16 +183,29 @@ def test_pendulum_blocks_contain_the_constraint_solved_by_newton():
 
 
 # ------------------------------------------------------------------------------- algebraic loops
-def test_linear_loop_is_a_linear_system():
+def test_linear_loop_is_torn_to_a_smaller_linear_system():
     x, y, z, p = S("x"), S("y"), S("z"), S("p")
     variables = [var("x"), var("y"), var("z"), var("p", "parameter", binding=2.0)]
     dae = hand_dae("Linear", variables,
                    [(x + y + z, sympy.sin(TIME)), (x - p * y, 1), (y + 3 * z, x)])
     cm = causalize(dae)
-    assert len(cm.blocks) == 1 and isinstance(cm.blocks[0], LinearSystem)
+    kinds = [type(b).__name__ for b in cm.blocks]
+    assert kinds == ["LinearSystem", "Assign", "Assign"]  # one tear, coefficients constant
+    assert len(cm.blocks[0].unknowns) == 1
     values = evaluate(cm, {}, time=0.5)
     expected = np.linalg.solve([[1, 1, 1], [1, -2, 0], [-1, 1, 3]], [math.sin(0.5), 1, 0])
     assert np.allclose([values[x], values[y], values[z]], expected, rtol=1e-12, atol=1e-12)
+
+
+def test_linear_loop_with_varying_coefficients_stays_whole():
+    """Tearing would divide by inputs that may vanish: the block stays one LinearSystem."""
+    x, y, u, w = S("x"), S("y"), S("u"), S("w")
+    variables = [var("x"), var("y"), var("u", "input"), var("w", "input")]
+    dae = hand_dae("LinearWhole", variables, [(u * x + w * y, 1), (w * x - u * y, TIME)])
+    (block,) = causalize(dae).blocks
+    assert isinstance(block, LinearSystem) and set(block.unknowns) == {x, y}
+    values = evaluate(causalize(dae), {}, knowns={u: 0.0, w: 2.0}, time=3.0)
+    assert close(values[x], 1.5) and close(values[y], 0.5)
 
 
 def test_nonlinear_loop_is_torn_and_solvable():

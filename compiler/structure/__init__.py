@@ -42,6 +42,8 @@ def causal_blocks(system: System, selection: StateSelection) -> tuple:
     rows = [inc - states for inc in system.incidence]
     match = perfect_matching(system.equations, rows, unknowns, system.attributes)
     starts = {u: start_of(system, u) for u in unknowns}
-    return tuple(solve_block([system.equations[i] for i in b.equations], b.unknowns,
-                             [rows[i] for i in b.equations], starts, n)
-                 for n, b in enumerate(sort_blocks(rows, match), start=1))
+    blocks = []
+    for n, b in enumerate(sort_blocks(rows, match), start=1):
+        blocks.extend(solve_block([system.equations[i] for i in b.equations], b.unknowns,
+                                  [rows[i] for i in b.equations], starts, n, system.parameters))
+    return tuple(blocks)
