@@ -111,7 +111,7 @@ def _parser():
 
         _PARSER = Lark(_GRAMMAR_FILE.read_text(encoding="utf-8"), parser="lalr",
                        lexer="contextual", maybe_placeholders=True,
-                       cache=True, postlex=_TRACKER, transformer=_TO_AST,
+                       cache=_grammar_cache(), postlex=_TRACKER, transformer=_TO_AST,
                        # NAME must come last: lark 1.3 chains a user callback after its
                        # keyword check with a closure over the loop variable.
                        lexer_callbacks={"UNTERMINATED_COMMENT": _unterminated_comment,
@@ -121,6 +121,24 @@ def _parser():
         _KEYWORD_TYPES.update(_keyword_types(_PARSER))
         _DISPLAY.update(_terminal_display(_PARSER))
     return _PARSER
+
+
+def _grammar_cache():
+    """Where lark keeps the parser tables: $PSHEV_CACHE, else ~/.cache/pshev (as the compiled
+    code); lark checks a hash of the grammar inside, so a changed grammar is rebuilt."""
+    import os
+    import sys
+
+    import lark
+
+    root = os.environ.get("PSHEV_CACHE")
+    folder = Path(root) if root else Path.home() / ".cache" / "pshev"
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError:
+        return True  # lark's own place in the temporary directory
+    version = f"lark{lark.__version__}-py{sys.version_info[0]}{sys.version_info[1]}"
+    return str(folder / f"grammar-{version}.lark-cache")
 
 
 def _keyword_types(parser) -> dict[str, str]:
