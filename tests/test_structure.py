@@ -396,3 +396,32 @@ def test_initial_equations_are_substituted_through_aliases():
     (init,) = cm.initial_equations
     kept = cm.states[0]
     assert init.residual.free_symbols == {der(kept)}
+
+
+def test_pendulum_without_start_values_still_selects_two_states():
+    """All starts 0 make every pivot 2x, 2y vanish: a generic point decides instead."""
+    x, y, vx, vy, lam = (S(n) for n in ("x", "y", "vx", "vy", "lambda"))
+    L, g, m = S("L"), S("g"), S("m")
+    variables = [var(n) for n in ("x", "y", "vx", "vy", "lambda")]
+    variables += [var(k, "parameter", binding=v) for k, v in PEND.items()]
+    eqs = [(der(x), vx), (der(y), vy), (m * der(vx), -lam * x), (m * der(vy), -lam * y - m * g),
+           (x**2 + y**2, L**2)]
+    cm = causalize(hand_dae("PendulumNoStart", variables, eqs))
+    assert len(cm.states) == 2 and {s.name for s in cm.states} in ({"x", "vx"}, {"y", "vy"})
+
+
+def test_index_reduction_through_an_input_is_reported():
+    x, v, f, u = S("x"), S("v"), S("f"), S("u")
+    variables = [var("x"), var("v"), var("f"), var("u", "input")]
+    dae = hand_dae("InputConstraint", variables, [(der(x), v), (der(v), f - x), (x, u)])
+    with pytest.raises(StructureError) as err:
+        causalize(dae)
+    assert "time derivative of the input `u`" in err.value.message
+    assert err.value.span.line == 4
+
+
+def test_fixed_without_start_means_start_zero():
+    x = S("x")
+    cm = causalize(hand_dae("FixedZero", [var("x", fixed=True)], [(der(x), 1 - x)]))
+    (init,) = cm.initial_equations
+    assert init.residual == x and cm.state_starts == (0.0,)

@@ -264,13 +264,18 @@ def reinit_targets(dae: DAE) -> frozenset:
     return frozenset(out)
 
 
+def with_default_start(var: DaeVar) -> DaeVar:
+    """A fixed start without a value is 0 (the default start of a Real)."""
+    return dataclasses.replace(var, start=0.0) if var.fixed and var.start is None else var
+
+
 def eliminate_aliases(dae: DAE) -> AliasResult:
     """Remove alias equations from the DAE; the rest as a `System` over the representatives."""
     continuous = [v.symbol for v in dae.of_kind("continuous")]
     known = set(continuous)
     work = AliasPass(
         equations=list(dae.equations), variables=continuous,
-        attributes={v.symbol: v for v in dae.of_kind("continuous")},
+        attributes={v.symbol: with_default_start(v) for v in dae.of_kind("continuous")},
         derivative={s: d for s, d in dae.derivatives.items() if s in known},
         sources={}, parameters=frozenset(v.symbol for v in dae.of_kind("parameter", "constant")),
         reinit=reinit_targets(dae), parameter_values=parameter_values(dae))

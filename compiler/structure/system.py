@@ -13,9 +13,7 @@ from typing import Mapping
 
 import sympy
 
-from compiler.dae import DaeEquation, DaeVar
-
-STATE_SELECT_RANK = {"never": 0, "avoid": 1, "default": 2, "prefer": 3, "always": 4}
+from compiler.dae import DaeEquation
 
 
 @dataclass(frozen=True)
@@ -59,19 +57,9 @@ class System:
             sym = anti[sym]
         return sym
 
-    def order(self, sym: sympy.Symbol) -> int:
-        """How many times `sym` is differentiated from its base variable."""
-        n, anti = 0, self.antiderivative
-        while sym in anti:
-            sym, n = anti[sym], n + 1
-        return n
-
     def highest(self, sym: sympy.Symbol) -> bool:
         """Whether `sym` is the highest derivative of its chain in the system."""
         return sym not in self.derivative
-
-    def parent(self, index: int):
-        return self.parents[index] if self.parents else None
 
 
 def incidence_of(residual: sympy.Expr, unknowns: frozenset) -> frozenset:
@@ -91,8 +79,3 @@ def make_system(equations, variables, derivative, attributes, *, parents=(), par
 
 def equation_text(eq: DaeEquation) -> str:
     return eq.text or f"0 = {eq.residual}"
-
-
-def attribute(system: System, sym: sympy.Symbol) -> DaeVar | None:
-    """The DaeVar of a base variable, or None for derivative symbols."""
-    return system.attributes.get(sym)
