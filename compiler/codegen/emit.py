@@ -21,6 +21,8 @@ operation than numpy on scalars. Vector code (emit_vector.py) replaces the rhs b
 """
 from __future__ import annotations
 
+import sympy
+
 from compiler.codegen.jacobian import Propagator, Raw
 from compiler.codegen.lower import LinearSolve, NewtonSolve, Step, names_in, share_subexpressions
 from compiler.codegen.printer import SCALAR_PRELUDE, Printer
@@ -91,6 +93,10 @@ class Emitter:
         return out
 
     def step(self, s: Step, ind: str, at: str) -> list[str]:
+        if s.guard is None and isinstance(s.expr, sympy.Symbol):  # a copy: share the name
+            source = self.code_of(s.expr.name)
+            if self.names.map.setdefault(s.target, source) == source:
+                return []
         lhs = self.code_of(s.target)
         comment = "" if s.target.startswith("$") else f"  # {s.target}"
         out = [f"{ind}{lhs} = {self.pr(s.expr)}{comment}"]

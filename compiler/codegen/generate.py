@@ -14,6 +14,7 @@ from __future__ import annotations
 import sympy
 
 from compiler.codegen.cache import VERSION
+from compiler.codegen.differentiate import differentiate
 from compiler.codegen.compiled import CompiledModel, marshal_code
 from compiler.codegen.emit import HEADER, Emitter
 from compiler.codegen.jacobian import Propagator, jacobian_items
@@ -165,11 +166,11 @@ class Generator:
         (s,) = hot
         if s not in state_index:
             return None
-        sym = self.low.real.symbol(s)
-        coeff = sympy.diff(r, sym)
-        if coeff == 0 or names_in(coeff) - self.prog.constants or sympy.diff(coeff, sym) != 0:
+        coeff = differentiate(r, s)
+        if coeff == 0 or names_in(coeff) - self.prog.constants:
             return None
-        return s, sympy.expand(sym - r / coeff)
+        sym = next(x for x in r.free_symbols if x.name == s)
+        return s, (sym - r if coeff == 1 else sym - r / coeff)
 
     def state_dependencies(self) -> dict:
         prog = self.prog

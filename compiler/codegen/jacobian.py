@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import sympy
 
+from compiler.codegen.differentiate import differentiate
 from compiler.codegen.lower import LinearSolve, NewtonSolve, Step, names_in
 
 ONE = sympy.Integer(1)
@@ -44,7 +45,7 @@ class Propagator:
             du = D.get(u)
             if not du:
                 continue
-            pu = sympy.diff(expr, self.real.symbol(u))
+            pu = differentiate(expr, u)
             if pu == 0:
                 continue
             for seed, d in du.items():

@@ -1,7 +1,6 @@
 """Lowering: a CausalModel becomes a straight-line `Program` of steps over named values.
 
-Passes, in order: symbols are re-made real (so that sympy differentiates `abs`, `sign`
-correctly); blocks become steps (small linear systems are solved symbolically by Cramer's rule
+Passes, in order: blocks become steps (small linear systems are solved symbolically by Cramer's rule
 over placeholder entries, larger ones stay numeric solves, nonlinear ones Newton solves);
 aliases are appended; whatever depends only on parameters and other knowns is hoisted into
 the bind prologue (computed once per parameter set / event, not at every call); common
@@ -108,7 +107,12 @@ def uses(item) -> set:
 
 
 class Realifier:
-    """Re-makes every symbol as a real symbol of the same name (memoised)."""
+    """Symbols by name, and expressions over plain symbols.
+
+    The DAE contract promises plain `sympy.Symbol`s; an expression holding symbols with
+    assumptions is rebuilt over the plain ones so that everything compares by name alike.
+    Derivatives are taken by name (differentiate.py), with the rules for real variables.
+    """
 
     def __init__(self):
         self.cache: dict[str, sympy.Symbol] = {}
@@ -116,17 +120,16 @@ class Realifier:
     def symbol(self, name: str) -> sympy.Symbol:
         s = self.cache.get(name)
         if s is None:
-            s = self.cache[name] = sympy.Symbol(name, real=True)
+            s = self.cache[name] = sympy.Symbol(name)
         return s
 
     def __call__(self, expr):
-        if isinstance(expr, (int, float)):
+        if isinstance(expr, (bool, int, float)):
             return sympy.sympify(expr)
         expr = sympy.sympify(expr)
-        syms = expr.free_symbols
-        if not syms:
-            return expr
-        return expr.xreplace({s: self.symbol(s.name) for s in syms if not s.is_real})
+        odd = {s: self.symbol(s.name) for s in expr.free_symbols
+               if s is not self.symbol(s.name)}
+        return expr.xreplace(odd) if odd else expr
 
 
 def _equation_texts(equations) -> tuple:
@@ -300,30 +303,49 @@ def _hoist_item(item, const, memo, sink, real, fresh):
         item.residuals = tuple(h(r) for r in item.residuals)
 
 
-def _is_const(e, const) -> bool:
-    return all(s.name in const for s in e.free_symbols)
-
-
 def hoist_expr(e, const, memo, sink, real, fresh):
     """Replace maximal knowns-only, non-trivial subtrees of `e` by bind-time values."""
+    ctx = (const, memo, sink, real, fresh)
+    new, is_const = _hoist(e, ctx)
+    return _lift(new, is_const, ctx)
+
+
+def _hoist(e, ctx):
+    """(expression with its knowns-only parts hoisted, whether all of it is knowns-only)."""
+    const = ctx[0]
+    if e.is_Symbol:
+        return e, e.name in const
     if e.is_Atom:
-        return e
-    if _is_const(e, const):
-        return _hoisted(e, memo, sink, real, fresh, const)
-    if e.is_Add or e.is_Mul:
-        fixed = [a for a in e.args if _is_const(a, const) and not a.is_Number]
-        rest = [a for a in e.args if a not in fixed]
-        if len(fixed) >= 2 or (fixed and not fixed[0].is_Atom):
-            part = _hoisted(e.func(*fixed), memo, sink, real, fresh, const)
-            rest = [hoist_expr(a, const, memo, sink, real, fresh) for a in rest]
-            return e.func(part, *rest)
+        return e, True
     if isinstance(e, sympy.Piecewise):
-        return e.func(*[(hoist_expr(p.expr, const, memo, sink, real, fresh), p.cond)
-                        for p in e.args])
+        pieces = [(_hoist(p.expr, ctx), p.cond) for p in e.args]
+        if all(c for (_, c), _ in pieces) and all(
+                n in const for _, cond in pieces for n in names_in(cond)):
+            return e, True
+        return e.func(*[(_lift(x, c, ctx), cond) for (x, c), cond in pieces]), False
     if not isinstance(e, sympy.Expr):
-        return e
-    args = [hoist_expr(a, const, memo, sink, real, fresh) for a in e.args]
-    return e.func(*args)
+        return e, all(n in const for n in names_in(e))
+    parts = [_hoist(a, ctx) for a in e.args]
+    if all(c for _, c in parts):
+        return e, True
+    if e.is_Add or e.is_Mul:
+        fixed = [a for a, c in parts if c and not a.is_Number]
+        if len(fixed) >= 2 or (fixed and not fixed[0].is_Atom):
+            part = _lift(e.func(*fixed), True, ctx)
+            rest = [a for a, c in parts if not (c and not a.is_Number)]
+            return e.func(part, *rest), False
+    args = [_lift(a, c, ctx) for a, c in parts]
+    if all(x is y for x, y in zip(args, e.args)):
+        return e, False
+    return e.func(*args), False
+
+
+def _lift(e, is_const: bool, ctx):
+    """A knowns-only, non-atomic expression becomes a hoisted symbol."""
+    if is_const and not e.is_Atom:
+        const, memo, sink, real, fresh = ctx
+        return _hoisted(e, memo, sink, real, fresh, const)
+    return e
 
 
 def _hoisted(e, memo, sink, real, fresh, const):
@@ -367,6 +389,7 @@ def _cse_segment(segment, real, fresh):
     exprs = [s.expr for s in segment]
     symbols = (real.symbol(fresh("c")) for _ in count())
     replacements, reduced = _tree_cse(exprs, symbols)
+    replacements, reduced = _inline_negations(replacements, reduced)
     if not replacements:
         return segment
     pending = {sym.name: Step(sym.name, e) for sym, e in replacements}
@@ -388,6 +411,16 @@ def _cse_segment(segment, real, fresh):
             place(dep)
         out.append(Step(step.target, expr, step.guard))
     return out
+
+
+def _inline_negations(replacements, reduced):
+    """Shared `-x` is no saving: put such replacements back where they are used."""
+    cheap = {sym: e for sym, e in replacements
+             if e.is_Mul and len(e.args) == 2 and e.args[0] == -1 and e.args[1].is_Atom}
+    if not cheap:
+        return replacements, reduced
+    kept = [(sym, e.xreplace(cheap)) for sym, e in replacements if sym not in cheap]
+    return kept, [e.xreplace(cheap) for e in reduced]
 
 
 def needed(steps: list, roots) -> list:
