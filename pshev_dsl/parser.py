@@ -230,9 +230,9 @@ class _SyntaxContext:
     def __init__(self, e, text, file):
         self.e, self.text, self.file = e, text, file
         self.tok = e.token
-        self.expected = {t for t in (e.expected or ()) if t not in _IGNORED}
         ip = getattr(e, "interactive_parser", None)
         self.stack = list(ip.parser_state.value_stack) if ip is not None else []
+        self.expected = {t for t in (_accepted(ip) or e.expected or ()) if t not in _IGNORED}
         cur, prev = _TRACKER.current, _TRACKER.previous
         same = cur is not None and getattr(cur, "start_pos", None) == self.tok.start_pos \
             and self.tok.type != "$END"
@@ -257,6 +257,8 @@ class _SyntaxContext:
     def reserved_word(self):
         if self.tok.value not in KEYWORDS or "NAME" not in self.expected:
             return None
+        if self.tok.value == "each" and self.prev is not None and self.prev.value == "final":
+            return "'each' must come before 'final'", self.tok_span()
         if "NUMBER" in self.expected:  # an expression may start here: not a name slot
             return None
         if self.tok.type in self.expected:
@@ -429,6 +431,17 @@ class _SyntaxContext:
                 kind = " ".join(t.value for t in v.value)
                 return kind, self.stack[i + 1].value, self.stack[i + 1].line
         return None
+
+
+def _accepted(ip) -> set:
+    """The terminals the parser would really accept here (LALR's table merges lookaheads of
+    similar states, so its expected set can name tokens that would fail a step later)."""
+    if ip is None:
+        return set()
+    try:
+        return ip.accepts()
+    except Exception:  # a courtesy for the message; lark's table set is the fallback
+        return set()
 
 
 def _kind(v) -> str:
@@ -980,7 +993,7 @@ class _ToAst:
         return tuple(ch)
 
     def array(self, ch):
-        return ast.ArrayLit(tuple(ch[1:-1]), span=self.span(ch))
+        return ast.ArrayLit(tuple(c for c in ch[1:-1] if c is not None), span=self.span(ch))
 
     def comprehension(self, ch):
         return ast.Comprehension(ch[1], ch[2], span=self.span(ch))
