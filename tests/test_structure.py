@@ -425,3 +425,4 @@ def test_fixed_without_start_means_start_zero():
     cm = causalize(hand_dae("FixedZero", [var("x", fixed=True)], [(der(x), 1 - x)]))
     (init,) = cm.initial_equations
     assert init.residual == x and cm.state_starts == (0.0,)
+

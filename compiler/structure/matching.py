@@ -91,6 +91,55 @@ def reach_from_columns(start, rows, match: dict) -> tuple[list, list]:
     return sorted(seen_rows), seen_cols
 
 
+def shift_free_column(u, rows, match: dict, better) -> object:
+    """Along an alternating path from unmatched column u, make a `better` column the unmatched
+    one instead (same matching size); return the column now unmatched."""
+    by_column = column_rows(rows)
+    parent, queue = {u: None}, [u]
+    while queue:
+        col = queue.pop(0)
+        for i in by_column.get(col, ()):
+            c = match.get(i)
+            if c is None or c in parent:
+                continue
+            parent[c] = (i, col)
+            if better(c):
+                return flip_columns(c, parent, match)
+            queue.append(c)
+    return u
+
+
+def flip_columns(end, parent: dict, match: dict):
+    node = end
+    while parent[node] is not None:
+        i, previous = parent[node]
+        match[i] = previous
+        node = previous
+    return end
+
+
+def shift_free_row(r, rows, match: dict) -> int:
+    """Along an alternating path from unmatched row r, leave the latest equation unmatched."""
+    row_of = {c: i for i, c in match.items()}
+    parent, queue, last = {r: None}, [r], r
+    while queue:
+        i = queue.pop(0)
+        for c in rows[i]:
+            j = row_of.get(c)
+            if j is None or j in parent:
+                continue
+            parent[j] = (c, i)
+            last = max(last, j)
+            queue.append(j)
+    node = last
+    match.pop(last, None)
+    while parent[node] is not None:
+        c, previous = parent[node]
+        match[previous] = c
+        node = previous
+    return last
+
+
 def quote(equations, indices) -> str:
     shown = [f"`{equation_text(equations[i])}`" for i in indices[:SHOWN]]
     more = len(indices) - SHOWN
@@ -121,7 +170,9 @@ def unmatched_columns(columns, match: dict) -> list:
 
 
 def under_determined(system: System, rows, match, n_eq: int, n_var: int):
-    free = unmatched_columns(system.variables, match)
+    algebraic = lambda c: c not in system.derivative  # noqa: E731 - name those before states
+    free = [c if algebraic(c) else shift_free_column(c, rows, match, algebraic)
+            for c in unmatched_columns(system.variables, match)]
     eqs, cols = reach_from_columns(free, rows, match)
     return structure_error(
         f"the model is under-determined: {n_eq} equations for {n_var} unknowns; "
@@ -130,7 +181,8 @@ def under_determined(system: System, rows, match, n_eq: int, n_var: int):
 
 
 def over_determined(system: System, rows, match, n_eq: int, n_var: int):
-    extra = [i for i in range(len(rows)) if i not in match]
+    extra = sorted(shift_free_row(i, rows, match)
+                   for i in [i for i in range(len(rows)) if i not in match])
     eqs, cols = reach_from_rows(extra, rows, match)
     return structure_error(
         f"the model is over-determined: {n_eq} equations for {n_var} unknowns; "

@@ -1,0 +1,126 @@
+"""The structural steps one at a time: alias shapes, matching and its diagnostics, Pantelides,
+dummy-derivative column choice, BLT order and tearing, each on a small hand-made input."""
+from __future__ import annotations
+
+import numpy as np
+import sympy
+from sympy import Symbol as S
+
+from compiler.structure.alias import SignedUnionFind, alias_shape, eliminate_aliases
+from compiler.structure.blt import sort_blocks
+from compiler.structure.dummy import pick_columns, select_states
+from compiler.structure.matching import (maximum_matching, reach_from_rows, shift_free_column,
+                                         shift_free_row)
+from compiler.structure.pantelides import reduce_index
+from compiler.structure.tearing import Tearing, explicit_solution, linear_split
+from test_structure_models import der, hand_dae, var
+
+x, y, z, w, p = (S(n) for n in "xyzwp")
+
+
+def test_alias_shapes():
+    cands, params = {x, y}, {p}
+    assert alias_shape(x - y, cands, params) == ("pair", x, y, 1)
+    assert alias_shape(x + y, cands, params) == ("pair", x, y, -1) or \
+        alias_shape(x + y, cands, params) == ("pair", y, x, -1)
+    assert alias_shape(x - 2 * p, cands, params) == ("const", x, 2 * p)
+    assert alias_shape(-x + 3, cands, params) == ("const", x, 3)
+    assert alias_shape(x - 2 * y, cands, params) is None
+    assert alias_shape(x - y * p, cands, params) is None
+    assert alias_shape(x - S("time"), cands, params) is None
+
+
+def test_signed_union_find_tracks_signs_and_constants():
+    uf = SignedUnionFind()
+    assert uf.union(x, y, -1, None) and uf.union(y, z, -1, None)  # x = -y, y = -z
+    rx, sx = uf.find(x)
+    rz, sz = uf.find(z)
+    assert rx == rz and sx == sz  # x = z
+    assert not uf.union(x, z, 1, None)  # already related: the equation stays
+    assert uf.fix(w, p, None) and not uf.fix(w, 2 * p, None)
+
+
+def test_alias_passes_repeat_until_nothing_has_alias_shape():
+    """s = 0 turns a = b - s into the alias a = b in the second pass."""
+    a, b, s = S("a"), S("b"), S("s")
+    dae = hand_dae("Passes", [var("a"), var("b"), var("s")],
+                   [(s, 0), (a, b - s), (der(b), -b)])
+    result = eliminate_aliases(dae)
+    assert result.system.variables == (b,) and len(result.system.equations) == 1
+    assert result.substitution[s] == 0 and result.substitution[a] == b
+
+
+def test_shift_free_column_prefers_algebraic_variables():
+    rows = [{x, y}]
+    match = {0: y}
+    assert shift_free_column(x, rows, match, lambda c: c == y) == y and match == {0: x}
+
+
+def test_shift_free_row_leaves_the_latest_equation_unmatched():
+    rows = [{x}, {x, y}, {y}]
+    match = {1: x, 2: y}
+    assert shift_free_row(0, rows, match) == 2 and match == {0: x, 1: y}
+
+
+def test_alternating_reach_gives_the_over_determined_part():
+    rows = [{x}, {x}, {y}]
+    match = maximum_matching(rows, [x, y])
+    extra = [i for i in range(3) if i not in match]
+    eqs, cols = reach_from_rows(extra, rows, match)
+    assert sorted(eqs) == [0, 1] and cols == [x]
+
+
+def test_pantelides_differentiates_the_constraint_twice():
+    v, f = S("v"), S("f")
+    dae = hand_dae("Slider", [var("x"), var("v"), var("f")],
+                   [(der(x), v), (der(v), f), (x, sympy.sin(S("time")))])
+    reduced = reduce_index(eliminate_aliases(dae).system)
+    texts = [e.text for e in reduced.equations[3:]]
+    assert sorted(texts) == sorted(["der(x = sin(time))", "der(der(x) = v)",
+                                    "der(der(x = sin(time)))"])
+    second = next(e for e in reduced.equations if e.text == "der(der(x = sin(time)))")
+    assert sympy.simplify(second.residual - (der(der(x)) + sympy.sin(S("time")))) == 0
+    selection = select_states(reduced, dae)
+    assert selection.states == ()  # the constraint fixes x: no state is left
+    assert set(selection.dummies) == {der(x), der(der(x)), der(v)}
+
+
+def test_pick_columns_respects_preference_then_pivot():
+    a = np.array([[1.0, 2.0, 0.0], [0.0, 1.0, 3.0]])
+    assert sorted(pick_columns(a, [(0, 0), (0, 0), (1, 0)])[0]) == [0, 1]
+    assert sorted(pick_columns(a, [(1, 0), (0, 0), (0, 0)])[0]) == [1, 2]
+    assert pick_columns(np.array([[1.0, 1.0], [1.0, 1.0]]), [(0, 0), (0, 0)])[0] is None
+
+
+def test_fixed_preference_yields_to_a_much_larger_pivot():
+    a = np.array([[1e-4, 1.0]])
+    assert pick_columns(a, [(3, 0), (3, 1)])[0] == [1]  # the unfixed pivot is under 1%
+    assert pick_columns(np.array([[0.5, 1.0]]), [(3, 0), (3, 1)])[0] == [0]
+
+
+def test_blt_orders_components_topologically():
+    incidence = [frozenset({x}), frozenset({x, y, z}), frozenset({y, z}), frozenset({z, w})]
+    match = {0: x, 1: y, 2: z, 3: w}
+    blocks = sort_blocks(incidence, match)
+    assert [b.equations for b in blocks] == [(0,), (1, 2), (3,)]
+    assert blocks[1].unknowns == (y, z)
+
+
+def test_linear_split_and_explicit_solution():
+    assert linear_split(3 * x + y, x) == (3, y)
+    a, rest = linear_split(p * (x - y) + sympy.sin(y), x)
+    assert sympy.simplify(a * x + rest - (p * (x - y) + sympy.sin(y))) == 0 and a == p
+    assert linear_split(x**2 + y, x) is None
+    assert explicit_solution(sympy.exp(y) * x - 1, x) == sympy.exp(-y)
+
+
+def test_tearing_picks_the_variable_equations_cannot_be_solved_for():
+    eqs = [type("E", (), {"residual": r})() for r in (x - y * z, y - z - w, z - w**2,
+                                                       sympy.exp(w) + x - 5)]
+    incidence = [e.residual.free_symbols for e in eqs]
+    torn = Tearing(eqs, [x, y, z, w], incidence, explicit_solution).run()
+    assert torn.tears == [w] and len(torn.inner) == 3 and len(torn.residuals) == 1
+    known = {w}
+    for a in torn.inner:  # each assignment uses only the tear and earlier targets
+        assert a.expr.free_symbols <= known
+        known.add(a.target)
