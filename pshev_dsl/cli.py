@@ -131,8 +131,8 @@ def cmd_simulate(args) -> int:
         res.to_csv(sys.stdout, args.vars)
     if args.stats:
         print(f"compile: {t_compile:.3f} s ({compiled.name})", file=sys.stderr)
-        for k, v in res.stats.items():
-            print(f"{k}: {v}", file=sys.stderr)
+        for line in res.stats.lines():
+            print(line, file=sys.stderr)
     return 0
 
 

@@ -181,7 +181,7 @@ equation
 end Top;
 """, "Top")
     assert len(flat.relations) == 1
-    assert flat.relations[0].expr == sympy.Gt(sympy.Symbol("x"), sympy.Rational(1, 2))
+    assert flat.relations[0].expr == sympy.Gt(sympy.Symbol("x"), sympy.Float(0.5))
 
 
 @pytest.mark.parametrize("source, error, fragment", [

@@ -87,7 +87,7 @@ def _flat_var(ctx: Flattener, node: Node, root: Node, when_targets: set):
     binding, eq = None, None
     if node.mod.value is not None:
         value = ctx.binding_value(node, node.mod.value)
-        if isinstance(value, str) or hasattr(value, "shape"):
+        if isinstance(value, str) != (node.builtin == "String") or hasattr(value, "shape"):
             raise TypeMismatchError(f"the binding of '{node.path}' does not fit a scalar "
                                     f"{node.builtin}", getattr(node.mod.value.expr, "span", None))
         if variability in ("parameter", "constant"):
@@ -116,6 +116,7 @@ def _flat_var(ctx: Flattener, node: Node, root: Node, when_targets: set):
 
 
 STRUCTURAL_ATTRIBUTES = ("stateSelect", "unit", "quantity", "displayUnit")
+NUMERIC_ATTRIBUTES = ("nominal", "min", "max")
 
 
 def _attribute(ctx, node, name):
@@ -125,6 +126,8 @@ def _attribute(ctx, node, name):
     value = ctx.binding_value(node, sub.value)
     if name in STRUCTURAL_ATTRIBUTES:
         return ctx.to_python(value, sub.value.expr)
+    if name in NUMERIC_ATTRIBUTES:  # scaling and bounds: values at the parameter defaults
+        return ctx.to_python(value, sub.value.expr, structural=False)
     return value
 
 

@@ -262,16 +262,22 @@ class Flattener:
             raise TypeMismatchError(f"expected a Boolean here, got {v}", getattr(expr, "span", None))
         return v
 
-    def to_python(self, v, expr=None):
+    def to_python(self, v, expr=None, structural=True):
+        """A Python value of a parameter expression; `structural` marks the parameters used."""
         if isinstance(v, str):
             return v
         if is_array(v):
-            return np.vectorize(lambda x: self.to_python(x, expr), otypes=[object])(v)
+            return np.vectorize(lambda x: self.to_python(x, expr, structural),
+                                otypes=[object])(v)
         for s in list(getattr(v, "free_symbols", ())):
             if not self.is_parameter(s):
                 raise TypeMismatchError(f"'{s}' is not a parameter: this must be known before "
                                         "simulation (a structural value)", getattr(expr, "span", None))
-            self.structural.add(s)
+            if structural:
+                self.structural.add(s)
+        if isinstance(v, sympy.Symbol):
+            value = self.param_value(v)
+            return value if isinstance(value, str) else _python_scalar(to_sympy_number(value), expr)
         if getattr(v, "free_symbols", None):
             v = v.subs({s: to_sympy_number(self.param_value(s)) for s in v.free_symbols})
         return _python_scalar(v, expr)

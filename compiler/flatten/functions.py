@@ -206,11 +206,14 @@ def call_user_function(ctx, call: ast.Call, env: Env, args: list, kwargs: dict):
             raise TypeMismatchError(f"input '{comp.name}' of '{scope.qualname}' is not given",
                                     call.span)
     ex = Executor(ctx, local_env, "function")
+    ctx.evaluator.no_event += 1  # relations inside functions never generate events
     try:
         for alg in scope.cls.algorithms:
             ex.run(alg.statements)
     except _Return:
         pass
+    finally:
+        ctx.evaluator.no_event -= 1
     missing = [c.name for c in outputs if c.name not in values]
     if missing:
         raise TypeMismatchError(f"function '{scope.qualname}' does not assign its output(s) "
