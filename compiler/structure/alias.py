@@ -204,7 +204,7 @@ class AliasPass:
                 out[self.derivative.pop(v)] = sympy.Integer(0)
 
     def merge_attributes(self, rep, relative) -> None:
-        starts = [(v, s * sympy.sympify(self.attributes[v].start)) for v, s in relative
+        starts = [(v, plain(s * sympy.sympify(self.attributes[v].start))) for v, s in relative
                   if self.attributes[v].start is not None]
         fixed = [(v, st) for v, st in starts if self.attributes[v].fixed]
         fixed.sort(key=lambda item: item[0] != rep)
@@ -248,6 +248,11 @@ class AliasPass:
             f"conflicting fixed start value: `{var.name}` has fixed start {var.start}, but the "
             f"equations make `{v.name}` = {value}", equations=[eq], variables=[v],
             attributes={v: var}, cls=InitializationError)
+
+
+def plain(value):
+    """Numbers as Python floats, expressions (of parameters) as they are."""
+    return float(value) if isinstance(value, sympy.Basic) and value.is_number else value
 
 
 def substitute(eq: DaeEquation, substitution: Mapping) -> DaeEquation:
