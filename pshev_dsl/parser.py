@@ -53,7 +53,7 @@ def parse_file(path) -> ast.StoredDefinition:
     """Read and parse a file (UTF-8); a file that cannot be read is a UsageError."""
     name = str(path)
     try:
-        text = Path(path).read_text(encoding="utf-8")
+        text = Path(path).read_text(encoding="utf-8-sig")
     except OSError as e:
         raise UsageError(f"cannot read '{name}': {e.strerror or e}") from None
     except UnicodeDecodeError as e:
@@ -110,7 +110,7 @@ def _parser():
         from lark import Lark
 
         _PARSER = Lark(_GRAMMAR_FILE.read_text(encoding="utf-8"), parser="lalr",
-                       lexer="contextual", maybe_placeholders=True,
+                       lexer="basic", maybe_placeholders=True,
                        cache=_grammar_cache(), postlex=_TRACKER, transformer=_TO_AST,
                        # NAME must come last: lark 1.3 chains a user callback after its
                        # keyword check with a closure over the loop variable.
@@ -162,7 +162,9 @@ def _terminal_display(parser) -> dict[str, str]:
 
 
 def _reserve(token):
-    """Lexer callback: a NAME spelling a keyword is that keyword (keywords are reserved)."""
+    """Lexer callback: a NAME spelling a keyword is that keyword (keywords are reserved; the
+    basic lexer already ensures it, this keeps it true with lark's contextual lexer too), and a
+    Modelica keyword that pshev does not support is reported as such."""
     kind = _KEYWORD_TYPES.get(token.value)
     if kind is not None:
         return token.update(type=kind)
