@@ -220,3 +220,69 @@ def test_example_first_matches_scipy():
     assert_close(res["motor.w"], ref.y[2], 1e-6 * 20, "motor.w")
     assert_close(res["load.w"], ref.y[3], 1e-6 * 20, "load.w")
     assert_close(res["shaft.phi_rel"], ref.y[1] - ref.y[0], 1e-8, "shaft.phi_rel")
+
+
+# ---------------------------------------------------------------- more library components
+def test_planetary_with_sensors_has_constant_accelerations():
+    ratio, T, J_sun, J_carrier = 100 / 40, 2.0, 0.01, 0.5
+    res = simulate(model_path("library_parts.pshev"), "PlanetaryWithSensors", start=0.0, stop=1.0,
+                   interval=1e-2, tolerance=1e-10, method="Radau")
+    t = res.time
+    # ring held: w_sun = (1 + ratio)*w_carrier; the sun drives the carrier with (1 + ratio)*tau_sun
+    a_c = T / (J_sun * (1 + ratio) + J_carrier / (1 + ratio))
+    assert_close(res["carrier.w"], a_c * t, 1e-7 * a_c, "carrier.w")
+    assert_close(res["sun.w"], (1 + ratio) * a_c * t, 1e-7 * a_c * (1 + ratio), "sun.w")
+    assert_close(res["speedSensor.w"], a_c * t, 1e-7 * a_c, "speedSensor.w")
+    assert_close(res["accSensor.a"], np.full_like(t, a_c), 1e-7 * a_c, "accSensor.a")
+    assert_close(res["angleSensor.phi"], a_c * t**2 / 2, 1e-7 * a_c, "angleSensor.phi")
+    assert_close(res["relSpeedSensor.w_rel"], -ratio * a_c * t, 1e-7 * a_c * ratio,
+                 "relSpeedSensor.w_rel")
+    assert_close(res["torqueSensor.tau"], np.full_like(t, J_carrier * a_c / (1 + ratio)), 1e-7 * T,
+                 "torqueSensor.tau")
+    assert_close(res["planetary.ring.tau"], ratio * res["torqueSensor.tau"], 1e-7 * T,
+                 "planetary.ring.tau")
+
+
+def test_speed_source_follows_its_reference_through_the_filter():
+    w_ref, w_crit, J = 10.0, 2 * np.pi * 5, 0.3
+    res = simulate(model_path("library_parts.pshev"), "SpeedFollower", start=0.0, stop=0.5,
+                   interval=1e-3, tolerance=1e-10, method="Radau")
+    w = w_ref * (1 - np.exp(-w_crit * res.time))
+    assert_close(res["inertia.w"], w, 1e-6 * w_ref, "inertia.w")
+    assert_close(res["speed.a"], w_ref * w_crit * np.exp(-w_crit * res.time), 1e-6 * w_ref * w_crit,
+                 "speed.a")
+    assert_close(res["speed.flange.tau"], -J * w_ref * w_crit * np.exp(-w_crit * res.time),
+                 1e-6 * J * w_ref * w_crit, "speed.flange.tau")
+
+
+def test_signal_math_blocks_compute_the_torque():
+    res = simulate(model_path("library_parts.pshev"), "SignalMath", start=0.0, stop=1.0,
+                   interval=1e-2, tolerance=1e-10, method="Radau")
+    expected = {"gain.y": -6.0, "add.y": 4.0, "product.y": 1.5, "division.y": 6.0,
+                "add3.y": -1.25, "feedback.y": -7.25}
+    for name, value in expected.items():
+        assert_close(res[name], value, 1e-12, name)
+    t = res.time
+    assert_close(res["inertia.w"], 1 - 7.25 / 2 * t, 1e-8, "inertia.w")
+    assert_close(res["inertia.phi"], t - 7.25 / 4 * t**2, 1e-8, "inertia.phi")
+
+
+def test_rl_circuit_current_rises_exponentially():
+    V, R, L, G = 10.0, 5.0, 0.5, 1e-2
+    res = simulate(model_path("library_parts.pshev"), "RLCircuit", start=0.0, stop=0.5,
+                   interval=1e-3, tolerance=1e-10, method="Radau")
+    i = V / R * (1 - np.exp(-R / L * res.time))
+    assert_close(res["inductor.i"], i, 1e-6 * V / R, "inductor.i")
+    assert_close(res["inductor.v"], V * np.exp(-R / L * res.time), 1e-6 * V, "inductor.v")
+    assert_close(res["source.i"], -(i + G * V), 1e-6 * V / R, "source.i (current into p)")
+    assert_close(res["leak.i"], np.full_like(res.time, G * V), 1e-9, "leak.i")
+
+
+def test_si_types_carry_their_units_into_the_dae():
+    from pshev_dsl import api
+
+    dae = api.load(model_path("mass_spring.pshev"), model="MassSpring").dae()
+    units = {"inertia1.phi": "rad", "inertia1.w": "rad/s", "inertia1.a": "rad/s2",
+             "springDamper.tau": "N.m", "J": "kg.m2", "k": "N.m/rad", "d": "N.m.s/rad"}
+    found = {name: dae.var(name).unit for name in units}
+    assert found == units
