@@ -53,12 +53,15 @@ def test_chain_time_grows_about_linearly():
     """causalize(400) / causalize(100) stays far from the quadratic 16 (measured ~4.5)."""
     small, large = chain(100, C, J), chain(400, C, J)
     causalize(small)  # warm sympy's caches for both runs alike
-    t0 = time.perf_counter()
-    causalize(small)
-    t1 = time.perf_counter()
-    causalize(large)
-    t2 = time.perf_counter()
-    assert (t2 - t1) / (t1 - t0) < 10.0
+
+    def best_of_two(dae):
+        times = []
+        for _ in range(2):
+            start = time.perf_counter()
+            causalize(dae)
+            times.append(time.perf_counter() - start)
+        return min(times)
+    assert best_of_two(large) / best_of_two(small) < 10.0
 
 
 def gear_chain(n, ratio=1.5):

@@ -201,9 +201,11 @@ def singular_error(equations, rows, match, columns, attributes):
     eqs, cols = reach_from_rows(extra[:1], rows, match)
     free = unmatched_columns(columns, match)
     unknowns = f"{len(cols)} unknown{'' if len(cols) == 1 else 's'}"
-    message = (f"the model is structurally singular: the {len(eqs)} equations "
-               f"{quote(equations, eqs)} involve only {unknowns} ({names(cols) or 'none'}), "
-               f"while nothing determines {names(free)}")
+    these = "the equation" if len(eqs) == 1 else f"the {len(eqs)} equations"
+    involve = "involves" if len(eqs) == 1 else "involve"
+    only = f"only {unknowns} ({names(cols)})" if cols else "no unknown"
+    message = (f"the model is structurally singular: {these} {quote(equations, eqs)} "
+               f"{involve} {only}, while nothing determines {names(free)}")
     return structure_error(message, [equations[i] for i in eqs], cols + free, attributes)
 
 
