@@ -133,18 +133,22 @@ def lever_reference(t_eval):
                 **{"ringInertia.phi": sol.y[0], "carrierInertia.phi": sol.y[1]})
 
 
-def test_ravigneaux_lever_drivetrain_matches_reduced_lever_ode():
-    res = simulate(model_path("ravigneaux.pshev"), "LeverDrivetrain", start=0.0, stop=1.5,
-                   interval=5e-3, tolerance=1e-10, method="Radau")
+@pytest.fixture(scope="module")
+def lever_result():
+    return simulate(model_path("ravigneaux.pshev"), "LeverDrivetrain", start=0.0, stop=1.5,
+                    interval=5e-3, tolerance=1e-10, method="Radau")
+
+
+def test_ravigneaux_lever_drivetrain_matches_reduced_lever_ode(lever_result):
+    res = lever_result
     ref = lever_reference(res.time)
     for name, expected in ref.items():
         scale = max(1.0, float(np.max(np.abs(expected))))
         assert_close(res[name], expected, 1e-6 * scale, name)
 
 
-def test_ravigneaux_lever_kinematics_and_power_balance_hold_along_trajectory():
-    res = simulate(model_path("ravigneaux.pshev"), "LeverDrivetrain", start=0.0, stop=1.5,
-                   interval=5e-3, tolerance=1e-10, method="Radau")
+def test_ravigneaux_lever_kinematics_and_power_balance_hold_along_trajectory(lever_result):
+    res = lever_result
     i1, i2 = LEVER["i1"], LEVER["i2"]
     wR, wC = res["ringInertia.w"], res["carrierInertia.w"]
     scale = float(np.max(np.abs(res["mg1.w"])))
