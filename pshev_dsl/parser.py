@@ -243,7 +243,7 @@ class _SyntaxContext:
     # ---------------------------------------------------------- the message
     def error(self) -> ParseError:
         for rule in (self.end_mismatch, self.reserved_word, self.equation_among_elements,
-                     self.missing_semicolon, self.end_of_file):
+                     self.wrong_assignment, self.missing_semicolon, self.end_of_file):
             found = rule()
             if found is not None:
                 message, span = found
@@ -254,7 +254,24 @@ class _SyntaxContext:
         wanted = self.summary()
         if wanted:
             return f"expected {wanted}, found {self.found()}"
-        return f"unexpected {self.found()}"
+        if self.tok.type != "$END" and not any(_kind(v) == "class_kind" for v in self.stack):
+            return (f"expected a class definition (such as 'model M ... end M;'), "
+                    f"found {self.found()}")
+        found = self.found()
+        return f"unexpected {found[4:] if found.startswith('the ') else found}"
+
+    def wrong_assignment(self):
+        """`:=` in an equation, or `=` in an algorithm section."""
+        if self.tok.type not in ("__ANON_0", "EQUAL"):
+            return None
+        _, section = self.construct()
+        if section == "equation" and self.tok.type == "__ANON_0":
+            return ("':=' assigns in algorithm sections; an equation is written with '='",
+                    self.tok_span())
+        if section == "statement" and self.tok.type == "EQUAL" and "__ANON_0" in self.expected:
+            return ("'=' is for equations; a statement in an algorithm section assigns "
+                    "with ':='", self.tok_span())
+        return None
 
     def reserved_word(self):
         if self.tok.value not in KEYWORDS or "NAME" not in self.expected:
