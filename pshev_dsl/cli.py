@@ -94,10 +94,11 @@ def cmd_check(args) -> int:
         for name in names:
             try:
                 m = api.load(file, name)
-                causal = m.causal()
-                dae = m.dae()
+                causal, dae = m.causal(), m.dae()
+                start = dae.experiment.start_time
+                m.simulate(start=start, stop=start, progress=False)  # the initial problem
                 print(f"{file}: {m.qualname}: ok ({len(dae.equations)} equations, "
-                      f"{len(causal.states)} states)")
+                      f"{len(causal.states)} states, consistent initial values)")
             except PshevError as err:
                 print(err.render(), file=sys.stderr)
                 status = 2

@@ -6,6 +6,7 @@ here by the parser so that a message can quote the offending line with a caret.
 """
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 
 _SOURCES: dict[str, str] = {}
@@ -22,7 +23,18 @@ class Span:
     end_col: int = 0
 
     def __str__(self) -> str:
-        return f"{self.file}:{self.line}:{self.col}"
+        return f"{display_path(self.file)}:{self.line}:{self.col}"
+
+
+def display_path(file: str) -> str:
+    """A file name as a person wants to read it: relative to the working folder if inside it."""
+    if not os.path.isabs(file):
+        return file
+    try:
+        rel = os.path.relpath(file)
+    except ValueError:
+        return file
+    return file if rel.startswith("..") else rel
 
 
 def register_source(path: str, text: str) -> None:

@@ -81,7 +81,7 @@ class Library:
 
     def add_file(self, path) -> ast.StoredDefinition:
         """Parse a user's file; its classes become findable (under its `within` prefix)."""
-        sd = self._parse(Path(path))
+        sd = self._parse(Path(path).resolve())
         prefix = f"{sd.within}." if sd.within else ""
         for cls in sd.classes:
             self._added[prefix + cls.name] = cls

@@ -12,6 +12,8 @@ from pathlib import Path
 
 import pytest
 
+from pshev_dsl.diagnostics import display_path
+
 from pshev_dsl.diagnostics import ParseError
 from pshev_dsl.parser import parse_file
 
@@ -40,7 +42,7 @@ def test_syntax_error(path):
     assert text in err.message
     assert (err.span.line, err.span.col) == (line, col), err.render()
     rendered = err.render().splitlines()
-    assert rendered[0] == f"{path}:{line}:{col}: error: {err.message}"
+    assert rendered[0] == f"{display_path(str(path))}:{line}:{col}: error: {err.message}"
     source_line = path.read_text(encoding="utf-8").splitlines()[line - 1]
     assert rendered[1] == "  " + source_line
     caret = rendered[2]
@@ -59,6 +61,6 @@ def test_cli_check_reports_and_exits_2(path):
     proc = subprocess.run([sys.executable, "-m", "pshev_dsl", "check", str(path)],
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2
-    assert f"{path}:{line}:{col}: error:" in proc.stderr
+    assert f"{display_path(str(path))}:{line}:{col}: error:" in proc.stderr
     assert text in proc.stderr
     assert "Traceback" not in proc.stderr + proc.stdout

@@ -110,6 +110,7 @@ def canonical_text(causal) -> str:
     for e in causal.initial_equations:
         _canon(e.residual, out)
         out.append(repr(getattr(e, "text", "")))
+        out.append(repr(getattr(e, "span", None)))  # messages quote the file it came from
     out.append("|starts")
     _canon(causal.state_starts, out)
     dae = causal.dae
@@ -121,8 +122,15 @@ def canonical_text(causal) -> str:
     out.append("|parameter_order")
     out.extend(s.name for s in dae.parameter_order)
     out.append("|events")
-    out.append(repr((len(dae.relations), len(dae.samples), len(dae.when_clauses),
-                     len(dae.discrete_equations))))
+    for r in dae.relations:
+        _canon(r.symbol, out)
+        _canon(r.expr, out)
+    for smp in dae.samples:
+        out.append(repr((smp.symbol.name, str(smp.start), str(smp.interval))))
+    for w in dae.when_clauses:
+        out.append(repr(w.branches))
+    for d in dae.discrete_equations:
+        out.append(repr(d[:2]))
     out.append(repr(dae.experiment))
     return "\x1f".join(out)
 

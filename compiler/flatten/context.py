@@ -41,6 +41,10 @@ class Flattener:
         env = Env(parent, lex)
         t = type_chain(lex, comp.type_name, parent, self)
         builtin, cls, tmod, tprefixes, tdims = t.builtin, t.scope, t.mod, t.prefixes, t.dims
+        if cls is not None and cls.cls.partial:
+            raise NameLookupError(f"cannot instantiate partial class '{cls.qualname}' as "
+                                  f"component '{comp.name}'; use a class that extends it",
+                                  comp.span)
         if cls is not None and cls.kind in ("package", "function"):
             raise NameLookupError(f"'{comp.type_name.dotted}' is a {cls.kind}, not a type "
                                   f"for component '{comp.name}'", comp.type_name.span)

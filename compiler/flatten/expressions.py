@@ -156,7 +156,10 @@ class Evaluator:
     def _IfExpr(self, e, env):
         pieces = []
         for cond, val in e.branches:
-            c = _boolean(self.ev(cond, env))
+            c = self.ev(cond, env)
+            if not _is_boolean(c):
+                raise TypeMismatchError("the condition of an if-expression must be a Boolean; "
+                                        "a number is not a Boolean", cond.span)
             if c is sympy.false:
                 continue
             v = self.ev(val, env)
@@ -384,6 +387,15 @@ def _equality(op, x, y):
         eq = str(x) == str(y)
         return sympy.true if (eq == (op == "==")) else sympy.false
     return EQUALITIES[op](x, y)
+
+
+def _is_boolean(v) -> bool:
+    if isinstance(v, bool) or v in (sympy.true, sympy.false):
+        return True
+    if is_array(v):
+        return all(_is_boolean(x) for x in v.ravel())
+    return isinstance(v, sympy.Basic) and (v.is_Boolean or v.is_Relational or
+                                           (v.is_Symbol and not v.is_number))
 
 
 def _boolean(v):
