@@ -549,3 +549,11 @@ def test_a_200_line_model_parses_quickly():
     parse_text(text)
     elapsed = time.perf_counter() - t0
     assert elapsed < 0.25, f"parsing 200 lines took {elapsed:.3f} s"  # ~0.02 s measured
+
+
+def test_a_string_running_over_lines_gets_a_note():
+    with pytest.raises(ParseError) as e:
+        parse_text('model M\n  Real x "doc;\n  Real y "other";\nend M;\n')
+    assert e.value.message == "expected ';' after the declaration of 'x', found the name 'other'"
+    assert e.value.notes == ("the string that starts at line 2 runs over 2 lines; is a closing "
+                             "'\"' missing?",)
