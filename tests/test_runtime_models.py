@@ -52,8 +52,9 @@ def mass_spring(m=1.0, k=4.0, d=0.4, x0=1.0, stop=10.0) -> CausalModel:
 
 
 def chain(n: int, J=1.0, c=1e3, tau=1.0, stop=1.0) -> CausalModel:
-    """n inertias joined by n-1 springs, the first driven by a constant torque, as the
-    structure pass would sort it: spring phi_rel, spring tau, inertia a, der(w) = a."""
+    """n inertias joined by n-1 springs, the first driven by a constant torque tau0, as the
+    structure pass would sort it: spring phi_rel, spring tau, inertia a, der(w) = a.
+    J a_i = flange_a.tau + flange_b.tau = -tau_(i-1) + tau_i (MSL sign conventions)."""
     params = [("J", J), ("c", c), ("tau0", tau)]
     params += [(f"inertia{i}.J", S("J")) for i in range(1, n + 1)]
     params += [(f"spring{i}.c", S("c")) for i in range(1, n)]
@@ -66,10 +67,10 @@ def chain(n: int, J=1.0, c=1e3, tau=1.0, stop=1.0) -> CausalModel:
         blocks.append(Assign(tau_i, S(f"spring{i}.c") * pr))
         alg += [f"spring{i}.phi_rel", f"spring{i}.tau"]
     for i in range(1, n + 1):
-        left = S(f"spring{i - 1}.tau") if i > 1 else S("tau0")
-        right = S(f"spring{i}.tau") if i < n else 0
+        left = -S(f"spring{i - 1}.tau") if i > 1 else S("tau0")  # flange_a.tau
+        right = S(f"spring{i}.tau") if i < n else 0  # flange_b.tau
         a = S(f"inertia{i}.a")
-        blocks.append(Assign(a, (left - right) / S(f"inertia{i}.J")))
+        blocks.append(Assign(a, (left + right) / S(f"inertia{i}.J")))
         blocks.append(Assign(D(f"inertia{i}.w"), a))
         blocks.append(Assign(D(f"inertia{i}.phi"), S(f"inertia{i}.w")))
         alg.append(f"inertia{i}.a")
@@ -79,6 +80,81 @@ def chain(n: int, J=1.0, c=1e3, tau=1.0, stop=1.0) -> CausalModel:
         aliases.append((S(f"spring{i}.flange_a.tau"), -S(f"spring{i}.tau")))
     return build(f"Chain{n}", states, blocks, params=params, algebraics=alg, aliases=aliases,
                  initial=init, experiment=Experiment(0.0, stop, None, 1e-6))
+
+
+def mass_matrix_entries(q, n: int):
+    """M(q) of `coupled_masses` (diagonally dominant, so never singular)."""
+    cos = sympy.cos
+    return [[(3 + sympy.Rational(1, 2) * cos(q[i])) if i == j else sympy.Rational(2, 5) * cos(q[i] - q[j])
+             for j in range(n)] for i in range(n)]
+
+
+def coupled_masses(n: int, stop=3.0) -> CausalModel:
+    """M(q) q'' = -k q - d q' + coupling + F sin(w t) e_1: one LinearSystem for the
+    accelerations (n <= 3 is solved symbolically, larger numerically)."""
+    q = [S(f"q{i}") for i in range(n)]
+    v = [S(f"v{i}") for i in range(n)]
+    a = [S(f"a{i}") for i in range(n)]
+    k, d, kc, F, w = S("k"), S("d"), S("kc"), S("F"), S("w")
+    rhs = []
+    for i in range(n):
+        b = -k * q[i] - d * v[i]
+        if i > 0:
+            b += kc * (q[i - 1] - q[i])
+        if i < n - 1:
+            b += kc * (q[i + 1] - q[i])
+        if i == 0:
+            b += F * sympy.sin(w * S("time"))
+        rhs.append(b)
+    system = LinearSystem(tuple(a), tuple(tuple(r) for r in mass_matrix_entries(q, n)),
+                          tuple(rhs), equations=tuple(eq(0 * q[0], f"newton {i}") for i in range(n)))
+    blocks = [system]
+    states, init = [], []
+    for i in range(n):
+        blocks += [Assign(D(f"v{i}"), a[i]), Assign(D(f"q{i}"), v[i])]
+        states += [f"q{i}", f"v{i}"]
+        init += [eq(q[i] - S("q_start") * (i + 1), f"q{i} = {i + 1}*q_start"), eq(v[i], f"v{i} = 0")]
+    return build(f"Coupled{n}", states, blocks,
+                 params=[("k", 4.0), ("d", 0.3), ("kc", 1.5), ("F", 2.0), ("w", 3.0),
+                         ("q_start", 0.2)],
+                 algebraics=[f"a{i}" for i in range(n)], initial=init,
+                 experiment=Experiment(0.0, stop, None, 1e-6))
+
+
+def implicit_scalar(stop=4.0) -> CausalModel:
+    """x' = -y + cos(t) with y^3 + y = x: a one-unknown NonlinearSystem."""
+    x, y = S("x"), S("y")
+    system = NonlinearSystem((y,), (y ** 3 + y - x,), start=(0.0,),
+                             equations=(eq(y ** 3 + y - x, "y^3 + y = x"),), name="cubic block (y)")
+    return build("ImplicitScalar", ["x"], [system, Assign(D("x"), -y + sympy.cos(S("time")))],
+                 params=[("x0", 2.0)], algebraics=["y"], initial=[eq(x - S("x0"), "x = x0")],
+                 experiment=Experiment(0.0, stop, None, 1e-6))
+
+
+def implicit_pair(stop=4.0) -> CausalModel:
+    """Two Newton unknowns with a torn inner variable w = y1 + sin(y2)/2."""
+    x1, x2, y1, y2, w = S("x1"), S("x2"), S("y1"), S("y2"), S("w")
+    res = (y1 ** 3 + w - x1, y2 + S("g") * w ** 2 - x2)
+    system = NonlinearSystem((y1, y2), res, inner=(Assign(w, y1 + sympy.sin(y2) / 2),),
+                             start=(0.0, 0.0), name="pair block (y1, y2)",
+                             equations=(eq(res[0], "y1^3 + w = x1"), eq(res[1], "y2 + g*w^2 = x2")))
+    t = S("time")
+    blocks = [system, Assign(D("x1"), -y1 + sympy.sin(t)), Assign(D("x2"), -y2 + w / 10)]
+    return build("ImplicitPair", ["x1", "x2"], blocks, params=[("g", 0.2)],
+                 algebraics=["y1", "y2", "w"],
+                 initial=[eq(x1 - 1, "x1 = 1"), eq(x2 + sympy.Rational(1, 2), "x2 = -0.5")],
+                 experiment=Experiment(0.0, stop, None, 1e-6))
+
+
+def vanishing_root(stop=2.0) -> CausalModel:
+    """y^2 = x while x = 1 - t: the Newton block has no real root once t > 1."""
+    x, y = S("x"), S("y")
+    system = NonlinearSystem((y,), (y ** 2 - x,), start=(1.0,), name="root block (y)",
+                             equations=(eq(y ** 2 - x, "y^2 = x"),))
+    blocks = [system, Assign(D("x"), sympy.Integer(-1)), Assign(D("z"), y)]
+    return build("VanishingRoot", ["x", "z"], blocks, algebraics=["y"],
+                 initial=[eq(x - 1, "x = 1"), eq(S("z"), "z = 0")],
+                 experiment=Experiment(0.0, stop, None, 1e-6))
 
 
 def test_chain_builder_shape():

@@ -41,7 +41,7 @@ PARAMETER_NAMES = {params!r}
 
 
 class Names:
-    """Code names: states x<i>, knowns p<i>, time t, '$temp' -> _temp, others v<k>."""
+    """Code names: states x<i>, knowns p<i>, time t, '@temp' -> _temp, others v<k>."""
 
     def __init__(self, states, knowns):
         self.map = {"time": "t"}
@@ -52,7 +52,7 @@ class Names:
     def __call__(self, name: str) -> str:
         code = self.map.get(name)
         if code is None:
-            if name.startswith("$"):
+            if name.startswith("@"):  # code-generator temporaries
                 code = "_" + name[1:]
             else:
                 code = f"v{self.count}"
@@ -98,7 +98,7 @@ class Emitter:
             if self.names.map.setdefault(s.target, source) == source:
                 return []
         lhs = self.code_of(s.target)
-        comment = "" if s.target.startswith("$") else f"  # {s.target}"
+        comment = "" if s.target[0] in "@$" else f"  # {s.target}"
         out = [f"{ind}{lhs} = {self.pr(s.expr)}{comment}"]
         if s.guard is not None:
             out.append(f"{ind}if not {lhs}: raise _singular(SYSTEMS[{s.guard}], {at})")

@@ -294,7 +294,7 @@ class _VectorNames:
             code = f"_v[{plan.slot[r]}]"
         elif r != name:
             code = self(r)
-        elif name.startswith("$"):
+        elif name.startswith("@"):
             code = "_" + name[1:]
         else:
             code = f"s{self.count}"

@@ -116,7 +116,7 @@ class Generator:
         prog = self.prog
         computed = list(prog.states) + list(prog.derivatives)
         for item in [*prog.bind_steps, *prog.steps]:
-            computed.extend(n for n in defines(item) if not n.startswith("$"))
+            computed.extend(n for n in defines(item) if n[0] not in "@$")
         present = set(computed)
         out, seen = [], set()
 

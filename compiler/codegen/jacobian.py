@@ -105,7 +105,7 @@ def jacobian_items(prog, forward: list, propagator: Propagator, newton_jac: dict
 
 def _solve_columns(n, rows, seeds, matrix_code, items, propagator, names, D):
     """Emit M[i, c] = rows[i][seed]; DZ = solve(matrix, M); D[name_i][seed] = DZ[i][c]."""
-    tag = propagator.fresh("M").lstrip("$")
+    tag = propagator.fresh("M").lstrip("@")
     outs = [[propagator.fresh("d") for _ in seeds] for _ in range(n)]
 
     def make(pr):
@@ -149,7 +149,7 @@ def _newton(item: NewtonSolve, D, items, propagator, fname):
     rows = [propagator.total(r, fixed) for r in item.residuals]
     seeds = sorted({s for r in rows for s in r})
     if seeds:
-        tag = propagator.fresh("Fz").lstrip("$")
+        tag = propagator.fresh("Fz").lstrip("@")
 
         def make_fz(pr, tag=tag):
             z = [pr(propagator.real.symbol(u)) for u in item.unknowns]
@@ -159,7 +159,7 @@ def _newton(item: NewtonSolve, D, items, propagator, fname):
 
         items.append(Raw(make_fz))
         if n == 1:
-            rows = [{s: -e / sympy.Symbol("$" + tag, real=True) for s, e in rows[0].items()}]
+            rows = [{s: -e / sympy.Symbol("@" + tag) for s, e in rows[0].items()}]
             D[item.unknowns[0]] = propagator.named(rows[0], items)
         else:
             neg = [{s: -e for s, e in r.items()} for r in rows]

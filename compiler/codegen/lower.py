@@ -6,7 +6,8 @@ aliases are appended; whatever depends only on parameters and other knowns is ho
 the bind prologue (computed once per parameter set / event, not at every call); common
 subexpressions are shared per segment between system solves (sympy's tree CSE).
 
-Internal names start with '$' so they can never clash with model variables.
+Internal names start with '@' so they can never clash with model variables (the flattener's
+own helper symbols, such as relation symbols, start with '$').
 """
 from __future__ import annotations
 
@@ -155,7 +156,7 @@ class Lowering:
         self.temp = count()
 
     def fresh(self, prefix: str) -> str:
-        return f"${prefix}{next(self.temp)}"
+        return f"@{prefix}{next(self.temp)}"
 
     def run(self) -> Program:
         c = self.causal
@@ -190,25 +191,26 @@ class Lowering:
         names = tuple(u.name for u in block.unknowns)
         label = f"linear system {k} ({', '.join(names)})"
         sysno = self.system_info("linear", block, label)
-        matrix = tuple(tuple(self.real(a) for a in row) for row in block.matrix)
-        rhs = tuple(self.real(b) for b in block.rhs)
-        if len(names) > SMALL_LINEAR:
-            return [LinearSolve(names, matrix, rhs, sysno)]
-        return self.cramer(names, matrix, rhs, sysno, block)
-
-    def cramer(self, names, matrix, rhs, sysno, block):
-        """Symbolic solution over placeholder entries: no expression swell."""
-        steps = []
+        steps: list = []  # entries become steps of their own: shared by CSE, hoisted
 
         def place(e):
-            if e.is_Number:
+            e = self.real(e)
+            if e.is_Number or e.is_Symbol:
                 return e
             name = self.fresh("a")
             steps.append(Step(name, e))
             return self.real.symbol(name)
 
-        A = sympy.Matrix([[place(a) for a in row] for row in matrix])
-        b = [place(x) for x in rhs]
+        matrix = tuple(tuple(place(a) for a in row) for row in block.matrix)
+        rhs = tuple(place(b) for b in block.rhs)
+        if len(names) > SMALL_LINEAR:
+            return steps + [LinearSolve(names, matrix, rhs, sysno)]
+        return self.cramer(names, matrix, rhs, sysno, steps)
+
+    def cramer(self, names, matrix, rhs, sysno, steps):
+        """Symbolic solution over placeholder entries: no expression swell."""
+        A = sympy.Matrix(matrix)
+        b = list(rhs)
         det = sympy.expand(A.det(method="berkowitz")) if len(names) > 1 else A[0, 0]
         if det == 0:
             raise StructureError(f"{self.systems[sysno].label} is singular: "

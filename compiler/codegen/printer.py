@@ -206,6 +206,12 @@ class Printer:
             return text, ATOM
         return f"{fn}({', '.join(args)})", ATOM
 
+    def _Min(self, e) -> tuple[str, int]:
+        return self._function(e)
+
+    def _Max(self, e) -> tuple[str, int]:
+        return self._function(e)
+
     def _undefined(self, e) -> tuple[str, int]:
         name = type(e).__name__
         if name in _PASS_THROUGH:
