@@ -192,6 +192,8 @@ _OPERATORS = {"OR", "AND", "LT", "LE", "GT", "GE", "EQEQ", "NEQ", "PLUS", "MINUS
 _NOISE = _OPERATORS | {"ANNOTATION", "STRING", "LSQB", "LPAR", "DOT", "FOR", "IF"}
 _ORDER = ["SEMICOLON", "RPAR", "RSQB", "RBRACE", "COMMA", "EQUAL", "__ANON_0", "THEN", "LOOP",
           "END", "NAME", "EXPRESSION"]
+_CLASS_KIND_TYPES = {"CLASS", "MODEL", "RECORD", "BLOCK", "CONNECTOR", "EXPANDABLE", "TYPE",
+                     "PACKAGE", "FUNCTION", "OPERATOR", "EACH"}
 _BLOCK_WORDS = {"IF": "if", "FOR": "for", "WHEN": "when", "WHILE": "while"}
 _BOUNDARY_TOKENS = {"SEMICOLON", "THEN", "LOOP", "ELSE", "EQUATION", "INITIAL_EQUATION",
                     "ALGORITHM", "INITIAL_ALGORITHM", "PUBLIC", "PROTECTED"}
@@ -280,6 +282,10 @@ class _SyntaxContext:
             return "'each' must come before 'final'", self.tok_span()
         if "NUMBER" in self.expected:  # an expression may start here: not a name slot
             return None
+        used_as_name = self.text[self.tok.end_pos:].lstrip()[:1] in (";", "=", "(", "[", ",")
+        if not used_as_name and ("SEMICOLON" in self.expected or self.tok.value in _PREFIX_RANK
+                                 or self.tok.type in _CLASS_KIND_TYPES):
+            return None  # more likely a missing ';' or a misplaced prefix than a bad name
         if self.tok.type in self.expected:
             return None
         return (f"'{self.tok.value}' is a reserved word and cannot be used as a name",
@@ -354,7 +360,9 @@ class _SyntaxContext:
         if tok.type == "NUMBER":
             return f"the number {tok.value}"
         if tok.type == "STRING":
-            text = tok.value if len(tok.value) <= 24 else tok.value[:20] + '..."'
+            text = " ".join(tok.value.split())
+            if len(text) > 24:
+                text = text[:20] + '..."'
             return f"the string {text}"
         return _DISPLAY.get(tok.type, f"'{tok.value}'")
 
