@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import sympy
 from scipy.integrate import solve_ivp
-from scipy.optimize import fsolve
+from scipy.optimize import brentq, fsolve
 
 from pshev_dsl.diagnostics import InitializationError, SimulationError, UsageError
 from compiler.codegen import compile_causal
@@ -18,8 +18,8 @@ from compiler.runtime.simulation import output_times
 from compiler.structure.causal import Assign
 
 from test_runtime_models import (
-    D, S, build, chain, coupled_masses, eq, implicit_pair, implicit_scalar, mass_matrix_entries,
-    mass_spring, vanishing_root,
+    D, S, build, chain, coupled_masses, delayed_sine, eq, implicit_pair, implicit_scalar,
+    mass_matrix_entries, mass_spring, two_stiffness_oscillator, vanishing_root,
 )
 
 
@@ -87,7 +87,7 @@ def test_linear_system_model_matches_independent_scipy(n):
 
 def test_scalar_newton_block_matches_independent_scipy():
     r = run(implicit_scalar(), method="RK45", tolerance=1e-8)
-    y_of = lambda x: fsolve(lambda y: y ** 3 + y - x, 0.0, xtol=1e-13)[0]
+    y_of = lambda x: brentq(lambda y: y ** 3 + y - x, -10.0, 10.0, xtol=1e-15)
     ref = solve_ivp(lambda t, x: [-y_of(x[0]) + math.cos(t)], (0, 4), [2.0], rtol=1e-10,
                     atol=1e-12, t_eval=r.time)
     np.testing.assert_allclose(r["x"], ref.y[0], atol=1e-6)
@@ -101,7 +101,7 @@ def test_pair_newton_block_with_torn_variable_matches_independent_scipy():
         def res(y):
             w = y[0] + math.sin(y[1]) / 2
             return [y[0] ** 3 + w - x[0], y[1] + 0.2 * w * w - x[1]]
-        y = fsolve(res, [0.0, 0.0], xtol=1e-13)
+        y = fsolve(res, [0.0, 0.0], xtol=1e-11)
         return y, y[0] + math.sin(y[1]) / 2
 
     def f(t, x):
@@ -148,6 +148,70 @@ def test_chain_in_vector_mode_matches_analytic_two_inertia_motion():
     np.testing.assert_allclose(r["spring1.phi_rel"], rel, atol=1e-8)
     cm = (r["inertia1.phi"] + r["inertia2.phi"]) / 2
     np.testing.assert_allclose(cm, tau0 * r.time ** 2 / (4 * J), atol=1e-8)
+
+
+# relations and events ----------------------------------------------------------------------
+@pytest.mark.parametrize("method", ["RK45", "LSODA"])
+def test_time_event_is_hit_exactly(method):
+    """x = 0 until T = 0.3, then A (1 - cos(w (t - T)))/w: one time event, no search."""
+    r = run(delayed_sine(), method=method, tolerance=1e-9)
+    w = 2 * math.pi * 1.5
+    want = np.where(r.time < 0.3, 0.0, 2.0 * (1 - np.cos(w * (r.time - 0.3))) / w)
+    np.testing.assert_allclose(r["x"], want, atol=1e-7)
+    assert (r.stats.time_events, r.stats.state_events) == (1, 0)
+
+
+def test_relation_value_at_the_start_follows_the_start_time():
+    r = run(delayed_sine(T=0.0), method="RK45", tolerance=1e-9)  # time < 0 is false at 0
+    w = 2 * math.pi * 1.5
+    np.testing.assert_allclose(r["x"], 2.0 * (1 - np.cos(w * r.time)) / w, atol=1e-7)
+    assert r.stats.time_events == 0
+
+
+def two_stiffness_exact(t, k1=4.0, k2=25.0):
+    """Half-periods pi/w1 (x > 0) and pi/w2 (x < 0), starting at x = 1, v = 0."""
+    w1, w2 = math.sqrt(k1), math.sqrt(k2)
+    period = math.pi / w1 + math.pi / w2
+    out = []
+    for s in np.asarray(t) % period:
+        if s <= math.pi / (2 * w1):
+            out.append(math.cos(w1 * s))
+        elif s <= math.pi / (2 * w1) + math.pi / w2:
+            out.append(-w1 / w2 * math.sin(w2 * (s - math.pi / (2 * w1))))
+        else:
+            out.append(math.sin(w1 * (s - math.pi / (2 * w1) - math.pi / w2)))
+    return np.array(out)
+
+
+@pytest.mark.parametrize("method", ["DOP853", "Radau"])
+def test_state_events_switch_the_frozen_relation_at_each_zero(method):
+    r = run(two_stiffness_oscillator(), method=method, tolerance=1e-10)
+    np.testing.assert_allclose(r["x"], two_stiffness_exact(r.time), atol=1e-6)
+    w1, w2 = 2.0, 5.0
+    zeros = [math.pi / (2 * w1)]
+    while zeros[-1] < 4.0:
+        zeros.append(zeros[-1] + (math.pi / w2 if len(zeros) % 2 else math.pi / w1))
+    assert r.stats.state_events == len(zeros) - 1
+    np.testing.assert_array_equal(r["k"], np.where(r["x"] > 1e-9, 4.0,
+                                                   np.where(r["x"] < -1e-9, 25.0, r["k"])))
+
+
+def test_relation_loop_that_never_settles_is_reported():
+    y, rel = S("y"), S("$rel1")
+    m = build("Flip", ["x"], [Assign(y, sympy.Piecewise((1, rel), (-1, True))),
+                              Assign(D("x"), y)],
+              algebraics=["y"], initial=[eq(S("x"), "x = 0")], relations=[("$rel1", y < 0)])
+    with pytest.raises(SimulationError, match=r"\$rel1"):
+        run(m)
+
+
+def test_when_clauses_are_refused_until_the_hybrid_runtime_lands():
+    from compiler.dae import WhenClause
+
+    m = build("When", ["x"], [Assign(D("x"), S("x"))], initial=[eq(S("x") - 1, "x = 1")],
+              when_clauses=[WhenClause(((S("x") > 2, ()),))])
+    with pytest.raises(UsageError, match="when-clauses"):
+        run(m)
 
 
 # parameters --------------------------------------------------------------------------------

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import sympy
 
-from compiler.dae import DAE, DaeEquation, DaeVar, Experiment, der_symbol
+from compiler.dae import DAE, DaeEquation, DaeVar, Experiment, Relation, der_symbol
 from compiler.structure.causal import Assign, CausalModel, LinearSystem, NonlinearSystem
 
 S = sympy.Symbol
@@ -22,7 +22,8 @@ def eq(residual, text: str = "") -> DaeEquation:
 
 
 def build(name, states, blocks, params=(), algebraics=(), aliases=(), initial=(), starts=None,
-          experiment=None, derivatives=None, nominals=None) -> CausalModel:
+          experiment=None, derivatives=None, nominals=None, relations=(),
+          when_clauses=()) -> CausalModel:
     """states: names; params: [(name, binding)]; blocks over sympy symbols."""
     variables = [DaeVar(s, S(s), "continuous", start=(starts or {}).get(s),
                         nominal=(nominals or {}).get(s)) for s in states]
@@ -32,7 +33,8 @@ def build(name, states, blocks, params=(), algebraics=(), aliases=(), initial=()
     dae = DAE(name=name, variables=tuple(variables), equations=(),
               derivatives={S(s): d for s, d in zip(states, ders)},
               parameter_order=tuple(S(p) for p, _ in params),
-              experiment=experiment or Experiment())
+              relations=tuple(Relation(S(n), e) for n, e in relations),
+              when_clauses=tuple(when_clauses), experiment=experiment or Experiment())
     return CausalModel(
         name=name, dae=dae, states=tuple(S(s) for s in states), derivatives=tuple(ders),
         blocks=tuple(blocks), aliases=tuple(aliases), initial_equations=tuple(initial),
@@ -155,6 +157,26 @@ def vanishing_root(stop=2.0) -> CausalModel:
     return build("VanishingRoot", ["x", "z"], blocks, algebraics=["y"],
                  initial=[eq(x - 1, "x = 1"), eq(S("z"), "z = 0")],
                  experiment=Experiment(0.0, stop, None, 1e-6))
+
+
+def delayed_sine(T=0.3, A=2.0, f=1.5, stop=1.0) -> CausalModel:
+    """x' = (if time < T then 0 else A*sin(2 pi f (time - T))): a time event at T."""
+    t, rel = S("time"), S("$rel1")
+    y = sympy.Piecewise((0, rel), (S("A") * sympy.sin(2 * sympy.pi * S("f") * (t - S("T"))), True))
+    return build("DelayedSine", ["x"], [Assign(S("y"), y), Assign(D("x"), S("y"))],
+                 params=[("T", T), ("A", A), ("f", f)], algebraics=["y"],
+                 initial=[eq(S("x"), "x = 0")], relations=[("$rel1", t < S("T"))],
+                 experiment=Experiment(0.0, stop, None, 1e-6))
+
+
+def two_stiffness_oscillator(k1=4.0, k2=25.0, stop=4.0) -> CausalModel:
+    """x'' = -(if x > 0 then k1 else k2) x: a state event at every zero of x."""
+    x, v, rel = S("x"), S("v"), S("$rel1")
+    k = sympy.Piecewise((S("k1"), rel), (S("k2"), True))
+    blocks = [Assign(S("k"), k), Assign(D("x"), v), Assign(D("v"), -S("k") * x)]
+    return build("TwoStiffness", ["x", "v"], blocks, params=[("k1", k1), ("k2", k2)],
+                 algebraics=["k"], initial=[eq(x - 1, "x = 1"), eq(v, "v = 0")],
+                 relations=[("$rel1", x > 0)], experiment=Experiment(0.0, stop, None, 1e-6))
 
 
 def test_chain_builder_shape():

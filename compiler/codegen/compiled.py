@@ -13,6 +13,8 @@ cache imports neither sympy, lark nor networkx. The generated module (see
         "jac"(t, x)           -> list  d(derivatives)/d(states) at (jac_rows, jac_cols)
         "init_direct"(t)      -> list  values of the states fixed directly (init_direct)
         "init_residuals"(t, x)-> list  residuals of every initial equation
+        "crossings"(t, x)     -> list  g_k = lhs - rhs of each relation (holds iff g_k op_k 0)
+        "time_events"()       -> list  event time of each time relation (None: state relation)
 Everything that depends only on the knowns is computed once in `bind`, so the hot functions
 do no work that a parameter change would not invalidate. At events (hybrid half) the runtime
 rebinds with the new discrete values: they live in the knowns vector after the parameters.
@@ -45,6 +47,13 @@ class CompiledModel:
     discrete_names: tuple = ()  # knowns after the parameters: discrete/pre/relation symbols
     discrete_starts: tuple = ()
     has_events: bool = False  # relations, samples, when-clauses or discrete equations
+    event_features: tuple = ()  # hybrid features the runtime cannot execute yet
+    relation_names: tuple = ()  # relation symbols (their values sit in the knowns vector)
+    relation_ops: tuple = ()  # '<' '<=' '>' '>=': relation k holds when crossings()[k] op 0
+    relation_slots: tuple = ()  # index of each relation value in the knowns vector
+    relation_is_time: tuple = ()  # True: a time event at time_events()[k], hit exactly
+    initial_slot: int = -1  # index of initial() in the knowns vector, or -1
+    state_spans: tuple = ()  # (file, line, col) | None: where each state is declared
     init_texts: tuple = ()  # one per initial equation
     init_spans: tuple = ()  # (file, line, col) | None per initial equation
     init_dependencies: tuple = ()  # per initial equation: state indices it depends on

@@ -92,6 +92,7 @@ class Generator:
         jac_items, entries, has_jac = self.jacobian(rhs_items)
         outputs = self.output_names()
         init = self.initial(outputs)
+        self.rels = self.relations(knowns)
         em = Emitter(prog, low.real, low.fresh)
         mode, rhs_body = self.rhs_body(em, rhs_items)
         source = self.source(em, params, rhs_body, jac_items, entries, has_jac, outputs, init)
@@ -186,6 +187,59 @@ class Generator:
                 deps[t] = d
         return deps
 
+    # relations (zero crossings) ---------------------------------------------------------
+    def relations(self, knowns) -> list:
+        """(name, op, g, slot, event time | None) for each relation the blocks use.
+
+        g = lhs - rhs, so the relation holds when `g op 0`. A relation linear in time and
+        otherwise over knowns only is a time event at T (hit exactly, never searched for).
+        """
+        index = {n: i for i, n in enumerate(knowns)}
+        out = []
+        for r in self.dae.relations:
+            name = r.symbol.name
+            if name not in index:
+                continue
+            g = self.low.real(r.expr.lhs - r.expr.rhs)
+            out.append((name, r.expr.rel_op, g, index[name], self.event_time(g)))
+        return out
+
+    def event_time(self, g):
+        if names_in(g) - self.prog.constants != {TIME_NAME}:
+            return None
+        slope = differentiate(g, TIME_NAME)
+        if slope == 0 or names_in(slope) - self.prog.constants:
+            return None
+        t = next(x for x in g.free_symbols if x.name == TIME_NAME)
+        when = sympy.expand(t - g / slope)
+        return None if TIME_NAME in names_in(when) else when
+
+    def event_features(self, discrete) -> tuple:
+        """Hybrid features this runtime does not execute yet (refused at simulate time)."""
+        dae = self.dae
+        out = []
+        if dae.when_clauses:
+            out.append("when-clauses")
+        if dae.samples:
+            out.append("sample()")
+        if dae.discrete_equations:
+            out.append("discrete equations")
+        if any(n.startswith("pre(") for n in discrete):
+            out.append("pre()")
+        return tuple(out)
+
+    def relation_functions(self, em, ind) -> list[str]:
+        names = set()
+        for _, _, g, _, _ in self.rels:
+            names |= names_in(g)
+        lines = [f"{ind}def crossings(t, x):"]
+        if self.rels:
+            lines += self.unpack_states(em, ind + "    ")
+            lines += em.items(needed(self.prog.steps, names), ind + "    ")
+        lines.append(f"{ind}    return [{', '.join(em.pr(g) for _, _, g, _, _ in self.rels)}]")
+        times = ", ".join("None" if T is None else em.pr(T) for *_, T in self.rels)
+        return lines + [f"{ind}def time_events():", f"{ind}    return [{times}]"]
+
     # source ------------------------------------------------------------------------------
     def rhs_body(self, em, rhs_items):
         from compiler.codegen import emit_vector
@@ -215,9 +269,11 @@ class Generator:
         lines += self.outputs_function(em, outputs, ind)
         lines += self.jac_function(em, jac_items, entries, has_jac, ind)
         lines += self.init_functions(em, outputs, init, ind)
+        lines += self.relation_functions(em, ind)
         lines.append(f"{ind}return {{'starts': starts, 'rhs': rhs, 'outputs': outputs, "
                      f"'jac': jac, 'init_direct': init_direct, "
-                     f"'init_residuals': init_residuals}}")
+                     f"'init_residuals': init_residuals, 'crossings': crossings, "
+                     f"'time_events': time_events}}")
         return "\n".join(lines) + "\n"
 
     def unpack_states(self, em, ind) -> list[str]:
@@ -317,14 +373,22 @@ class Generator:
         return CompiledModel(
             key=self.key, name=self.causal.name, source=source, mode=mode,
             state_names=prog.states, derivative_names=prog.derivatives,
-            state_nominals=tuple(nominal), output_names=outputs, parameter_names=params,
+            state_nominals=tuple(nominal), state_spans=self.state_spans(),
+            output_names=outputs, parameter_names=params,
             parameter_defaults=defaults, parameter_bindings=bindings,
             constant_names=tuple(n for n in params if self.vars.get(n) is not None
                                  and self.vars[n].kind == "constant"),
             discrete_names=discrete,
             discrete_starts=tuple(self.discrete_start(n) for n in discrete),
-            has_events=bool(dae.relations or dae.samples or dae.when_clauses
+            has_events=bool(self.rels or dae.samples or dae.when_clauses
                             or dae.discrete_equations),
+            event_features=self.event_features(discrete),
+            relation_names=tuple(r[0] for r in self.rels),
+            relation_ops=tuple(r[1] for r in self.rels),
+            relation_slots=tuple(r[3] for r in self.rels),
+            relation_is_time=tuple(r[4] is not None for r in self.rels),
+            initial_slot=(len(params) + discrete.index("initial()")
+                          if "initial()" in discrete else -1),
             init_texts=init["texts"], init_spans=init["spans"],
             init_dependencies=init["dependencies"], init_direct=init["direct"],
             jac_rows=tuple(i for i, _, _ in entries), jac_cols=tuple(j for _, j, _ in entries),
@@ -335,6 +399,16 @@ class Generator:
                         None if exp.interval is None else float(exp.interval),
                         float(exp.tolerance)),
             code=code, python_tag=tag, version=VERSION)
+
+    def state_spans(self) -> tuple:
+        out = []
+        for s in self.prog.states:
+            base = s
+            while base.startswith("der(") and base not in self.vars:
+                base = base[4:-1]
+            span = getattr(self.vars.get(base), "span", None)
+            out.append((span.file, span.line, span.col) if span is not None else None)
+        return tuple(out)
 
     def parameter_defaults(self, params):
         values: dict = {}

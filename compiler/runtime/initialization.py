@@ -36,6 +36,10 @@ class Initializer:
         s = self.c.init_spans[k] if k < len(self.c.init_spans) else None
         return Span(*s) if s else None
 
+    def state_span(self, i: int):
+        spans = self.c.state_spans
+        return Span(*spans[i]) if i < len(spans) and spans[i] else None
+
     def states(self, idx) -> str:
         return ", ".join(self.c.state_names[i] for i in idx)
 
@@ -75,7 +79,8 @@ class Initializer:
             raise InitializationError(
                 "the initial conditions are under-specified: nothing determines the start "
                 f"value{'s' * (len(undetermined) > 1)} of {self.states(undetermined)}",
-                None, ("give them `fixed = true` start values or add initial equations",))
+                self.state_span(undetermined[0]),
+                ("give them `fixed = true` start values or add initial equations",))
         if extra:
             involved = sorted({i for k in extra for i in self.c.init_dependencies[k]})
             what = (f"they involve {self.states(involved)}, already determined by the other "

@@ -1,16 +1,18 @@
 """Simulation: parameters, initialization, integration with scipy, recording of the outputs.
 
 The integrator is driven step by step through scipy's OdeSolver interface (not solve_ivp), so
-that the hybrid half can act between steps without restarting from scratch:
-* zero crossings: after each step, evaluate the event functions at the step end, locate a
-  sign change inside the step on the solver's dense output, handle the event at the root, and
-  restart from the event point (relations stay frozen in the knowns vector between events);
-* time events and sampled clocks: each `Segment` ends at the next time event; the solver is
-  *extended* past a segment end (`_extend`: new t_bound, status 'running', derivative
-  refreshed) when only discrete values held constant between samples changed, and restarted
-  only when the continuous state jumped (reinit) or the method cannot continue.
-Today there is one segment [start, stop] and no event functions; models with events are
-refused with a clear message until the event runtime lands.
+that the runtime acts between steps (events.py):
+* zero crossings of relations: after each step the crossing functions are checked at the
+  step end; a crossing is located on the dense output, the relations are updated there (event
+  iteration) and the integrator restarts from the event point;
+* time events (relations linear in time): each segment ends exactly at the next one;
+* the hybrid half adds sampled clocks: a segment then ends at the next sample, and when only
+  held discrete values changed the solver is *extended* (`_extend`: new t_bound, status
+  'running', derivative refreshed) instead of restarted; a restart is needed only when the
+  continuous state jumps (reinit) or the method cannot continue.
+when-clauses, sample(), pre() and discrete equations are refused with a clear message until
+that half lands. Outputs are recorded inside the loop, with the relation values of their
+segment.
 
 Method choice (`method=None`): LSODA. It switches between non-stiff Adams and stiff BDF on its
 own and uses the generated Jacobian in its stiff phases, which suits drivetrains that mix
@@ -26,6 +28,7 @@ import time as _time
 import numpy as np
 
 from pshev_dsl.diagnostics import SimulationError, UsageError
+from compiler.runtime.events import Events
 from compiler.runtime.initialization import initialize
 from compiler.runtime.parameters import knowns as _knowns
 from compiler.runtime.progress import Progress
@@ -36,6 +39,7 @@ STIFF = ("BDF", "Radau", "LSODA")
 DEFAULT_METHOD = "LSODA"
 MAX_OUTPUT_POINTS = 10_000_000
 SPARSE_MIN_STATES = 60  # BDF/Radau get a sparse Jacobian from this size if it is sparse
+MAX_INIT_EVENT_ITERATIONS = 20
 
 
 def simulate(compiled, start=None, stop=None, interval=None, tolerance=None, method=None,
@@ -49,28 +53,43 @@ def simulate(compiled, start=None, stop=None, interval=None, tolerance=None, met
     wall = {}
     t_all = _time.perf_counter()
     opts = _options(compiled, start, stop, interval, tolerance, method)
-    if compiled.has_events:
-        raise UsageError(f"model '{compiled.name}' has events (relations, when-clauses or "
-                         "samples); the event runtime is not available yet")
+    if compiled.event_features:
+        raise UsageError(f"model '{compiled.name}' uses {', '.join(compiled.event_features)}; "
+                         "the runtime does not execute these hybrid features yet")
     t = _time.perf_counter()
     knowns = _knowns(compiled, params)
-    fns = compiled.bind(knowns)
+    events = Events(compiled, knowns)
     wall["parameters"] = _time.perf_counter() - t
     t = _time.perf_counter()
-    x0, init_stats = initialize(compiled, fns, opts["start"])
+    x0, init_stats = initial_state(compiled, events, opts["start"])
     wall["initialization"] = _time.perf_counter() - t
     times = output_times(opts["start"], opts["stop"], opts["interval"])
     stats = Stats(method=opts["method"], output_points=len(times), **init_stats)
+    integration = Integration(compiled, events, opts, stats, progress)
     t = _time.perf_counter()
-    states = Integration(compiled, fns, opts, stats, progress).run(x0, times)
-    wall["integration"] = _time.perf_counter() - t
-    t = _time.perf_counter()
-    values = record(fns["outputs"], times, states, len(compiled.output_names))
-    wall["output"] = _time.perf_counter() - t
+    values = integration.run(x0, times)
+    wall["integration"] = _time.perf_counter() - t - integration.output_wall
+    wall["output"] = integration.output_wall
     wall["total"] = _time.perf_counter() - t_all
     stats.wall = wall
+    stats.state_events, stats.time_events = events.state_events, events.time_events
     parameters = dict(zip(compiled.parameter_names, knowns))
     return Result(times, compiled.output_names, values, stats, parameters)
+
+
+def initial_state(compiled, events: Events, t0: float):
+    """Consistent initial states with the relations settled (event iteration at t0)."""
+    events.set_initial(True)
+    for _ in range(MAX_INIT_EVENT_ITERATIONS):
+        x0, init_stats = initialize(compiled, events.fns, t0)
+        if not events.set_values(events.evaluate(t0, x0)):
+            break
+    else:
+        raise SimulationError(f"the relations {', '.join(events.c.relation_names)} do not "
+                              f"settle at the start time {t0:g}")
+    events.set_initial(False)
+    events.settle(t0, x0)
+    return x0, init_stats
 
 
 def _options(compiled, start, stop, interval, tolerance, method) -> dict:
@@ -117,47 +136,67 @@ def output_times(start: float, stop: float, interval: float) -> np.ndarray:
     return times
 
 
-def record(outputs, times, states, width: int) -> np.ndarray:
-    """Every output variable at every output point (from the states there)."""
-    values = np.empty((len(times), width))
-    for k, (t, x) in enumerate(zip(times.tolist(), states)):
+def record(outputs, times, states, values, k: int) -> None:
+    """Output variables at times[k:k+len(states)] from the states there."""
+    for j, (t, x) in enumerate(zip(times.tolist(), states), start=k):
         try:
-            values[k] = outputs(t, x)
+            values[j] = outputs(t, x)
         except (ArithmeticError, ValueError) as e:
             raise SimulationError(f"evaluating the outputs failed at time {t:.10g}: {e}") from None
-    return values
 
 
 class Integration:
-    """Steps a scipy OdeSolver over [start, stop] and samples its dense output."""
+    """Steps scipy OdeSolvers from event to event and records at the output points."""
 
-    def __init__(self, compiled, fns, opts, stats: Stats, progress):
+    def __init__(self, compiled, events: Events, opts, stats: Stats, progress):
         self.c = compiled
-        self.fns = fns
+        self.events = events
         self.opts = opts
         self.stats = stats
         self.progress = Progress(opts["start"], opts["stop"], progress)
+        self.output_wall = 0.0
 
     def run(self, x0, times) -> np.ndarray:
-        n = self.c.n_states
-        states = np.empty((len(times), n))
-        states[0] = x0
-        if n == 0 or len(times) == 1:
-            states[:] = x0
-            return states
-        solver = self.solver(self.opts["start"], x0, self.opts["stop"])
+        values = np.empty((len(times), len(self.c.output_names)))
+        self.output(times[:1], np.asarray(x0, dtype=float)[None, :], values, 0)
         try:
-            self.advance(solver, times, states, 1)
+            if self.c.n_states == 0:
+                self.without_states(times, values)
+            else:
+                self.segments(np.asarray(x0, dtype=float), times, values)
         finally:
             self.progress.close()
-        self.stats.rhs_calls += int(solver.nfev)
-        self.stats.jac_calls += int(solver.njev)
-        self.stats.lu_decompositions += int(solver.nlu)
-        return states
+        return values
 
-    def advance(self, solver, times, states, k: int) -> int:
-        """Step until the solver reaches its t_bound; fill output rows from index k on."""
-        nt = len(times)
+    def output(self, times, states, values, k) -> None:
+        t = _time.perf_counter()
+        record(self.events.fns["outputs"], times, states, values, k)
+        self.output_wall += _time.perf_counter() - t
+
+    def without_states(self, times, values) -> None:
+        empty = np.zeros((1, 0))
+        for k in range(1, len(times)):
+            self.events.settle(float(times[k]), empty[0], time_event=True)
+            self.output(times[k:k + 1], empty, values, k)
+
+    def segments(self, x, times, values) -> None:
+        """Integrate from event to event: a segment ends at the next time event or stop."""
+        ev, stop = self.events, self.opts["stop"]
+        t, k = self.opts["start"], 1
+        while t < stop:
+            t_end = min(stop, ev.next_time_event(t))
+            solver = self.solver(t, x, t_end)
+            k, t, x, state_event = self.advance(solver, times, values, k)
+            self.count(solver)
+            if state_event:
+                ev.settle(t, x)
+            elif t < stop:
+                ev.time_events += 1
+                ev.settle(t, x, time_event=True)
+
+    def advance(self, solver, times, values, k: int):
+        """Step to the solver's t_bound or to the first state event: (k, t, x, event?)."""
+        nt, ev = len(times), self.events
         while solver.status == "running":
             try:
                 message = solver.step()
@@ -168,14 +207,26 @@ class Integration:
                 raise SimulationError(f"the integrator {self.opts['method']} failed at time "
                                       f"{solver.t:.10g}: {message}")
             self.stats.steps += 1
-            t = solver.t
+            t, x, dense = solver.t, solver.y, None
+            crossed = ev.crossed(t, x)
+            if crossed:
+                dense = solver.dense_output()
+                t = ev.locate(dense, solver.t_old, t, crossed)
+                x = dense(t)
             if k < nt and times[k] <= t:
                 j = int(np.searchsorted(times, t, side="right"))
-                dense = solver.dense_output()
-                states[k:j] = dense(times[k:j]).T
+                dense = dense or solver.dense_output()
+                self.output(times[k:j], dense(times[k:j]).T, values, k)
                 k = j
             self.progress.update(t)
-        return k
+            if crossed:
+                return k, t, np.array(x, dtype=float), True
+        return k, solver.t, np.array(solver.y, dtype=float), False
+
+    def count(self, solver) -> None:
+        self.stats.rhs_calls += int(solver.nfev)
+        self.stats.jac_calls += int(solver.njev)
+        self.stats.lu_decompositions += int(solver.nlu)
 
     def solver(self, t0, x0, t_bound):
         import scipy.integrate
@@ -187,7 +238,7 @@ class Integration:
             kwargs["jac"] = self.jacobian(method, t0, x0)
         cls = getattr(scipy.integrate, method)
         try:
-            return cls(self.fns["rhs"], t0, np.array(x0, dtype=float), t_bound, **kwargs)
+            return cls(self.events.fns["rhs"], t0, np.array(x0, dtype=float), t_bound, **kwargs)
         except (ArithmeticError, ValueError) as e:
             raise SimulationError(f"evaluating the model failed at time {t0:.10g}: {e}") from None
 
@@ -196,7 +247,7 @@ class Integration:
         n = self.c.n_states
         rows = np.asarray(self.c.jac_rows, dtype=np.intp)
         cols = np.asarray(self.c.jac_cols, dtype=np.intp)
-        values = self.fns["jac"]
+        values = self.events.fns["jac"]
         sparse = (method != "LSODA" and n >= SPARSE_MIN_STATES and len(rows) < 0.1 * n * n)
         if sparse:
             from scipy.sparse import csc_matrix

@@ -47,10 +47,21 @@ def no_convergence(info, t, z, r) -> SimulationError:
                            f"(damped Newton, {NEWTON_MAX_ITER} iterations)", _span(info), notes)
 
 
+def _try(f, z, args):
+    """f(z, *args), or None where the model cannot be evaluated (overflow, domain)."""
+    try:
+        return f(z, *args)
+    except (ArithmeticError, ValueError):
+        return None
+
+
 def newton1(f, store: list, args: tuple, info, t) -> float:
     """Damped Newton for one unknown; f(z, *args) -> (residual, dresidual/dz)."""
     z = store[0]
-    r, dr = f(z, *args)
+    first = _try(f, z, args)
+    if first is None:
+        raise no_convergence(info, t, [z], [math.nan])
+    r, dr = first
     for _ in range(NEWTON_MAX_ITER):
         if abs(r) <= NEWTON_FTOL:
             break
@@ -60,9 +71,13 @@ def newton1(f, store: list, args: tuple, info, t) -> float:
         lam = 1.0
         while True:
             zn = z - lam * dz
-            rn, drn = f(zn, *args)
-            if abs(rn) < (1.0 - 1e-4 * lam) * abs(r) or lam < 1e-3:
-                break
+            trial = _try(f, zn, args)
+            if trial is not None:
+                rn, drn = trial
+                if abs(rn) < (1.0 - 1e-4 * lam) * abs(r) or lam < 1e-3:
+                    break
+            elif lam < 1e-3:
+                raise no_convergence(info, t, [zn], [math.nan])
             lam *= 0.5
         z, r, dr = zn, rn, drn
         if abs(lam * dz) <= NEWTON_XTOL * abs(z) + NEWTON_ATOL:
@@ -80,7 +95,10 @@ def newton(f, store: list, args: tuple, info, t) -> list:
     import numpy as np
 
     z = np.array(store, dtype=float)
-    r, J = f(z.tolist(), *args)
+    first = _try(f, z.tolist(), args)
+    if first is None:
+        raise no_convergence(info, t, z, [math.nan] * len(z))
+    r, J = first
     r = np.asarray(r, dtype=float)
     nr = float(np.max(np.abs(r)))
     for _ in range(NEWTON_MAX_ITER):
@@ -93,11 +111,15 @@ def newton(f, store: list, args: tuple, info, t) -> list:
         lam = 1.0
         while True:
             zn = z - lam * dz
-            rn, Jn = f(zn.tolist(), *args)
-            rn = np.asarray(rn, dtype=float)
-            nrn = float(np.max(np.abs(rn)))
-            if nrn < (1.0 - 1e-4 * lam) * nr or lam < 1e-3:
-                break
+            trial = _try(f, zn.tolist(), args)
+            if trial is not None:
+                rn, Jn = trial
+                rn = np.asarray(rn, dtype=float)
+                nrn = float(np.max(np.abs(rn)))
+                if nrn < (1.0 - 1e-4 * lam) * nr or lam < 1e-3:
+                    break
+            elif lam < 1e-3:
+                raise no_convergence(info, t, zn, [math.nan] * len(zn))
             lam *= 0.5
         z, r, J, nr = zn, rn, Jn, nrn
         if np.all(np.abs(lam * dz) <= NEWTON_XTOL * np.abs(z) + NEWTON_ATOL):
