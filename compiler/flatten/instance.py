@@ -181,31 +181,60 @@ class TypeInfo:
     connector: bool  # some class in the chain is a connector
 
 
+@dataclass(frozen=True)
+class _Chain:
+    """The classes a type name goes through, independent of any instance (cached)."""
+
+    builtin: Optional[str]
+    scope: Optional[Scope]
+    steps: tuple  # ((class Scope, ast.Modification or None), ...) outermost first
+    prefixes: ast.Prefixes
+    dims: tuple  # ((dimension expr, class Scope), ...)
+    connector: bool
+
+
+_CHAINS: dict = {}
+
+
 def type_chain(scope: Scope, ref: ast.ComponentRef, env_node: Node, ctx) -> TypeInfo:
     """Follow short type definitions (`type T = Real(...)`) down to a built-in type."""
+    key = (id(scope), ref.dotted, ref.global_)
+    hit = _CHAINS.get(key)
+    if hit is None or hit[0] is not scope:
+        hit = _CHAINS[key] = (scope, _chain(scope, ref))
+    chain = hit[1]
+    mod = EMPTY
+    for cls, modification in chain.steps:
+        if modification is not None:
+            mod = merge(mod, from_ast(modification, Env(env_node, cls)))
+    dims = tuple(ctx.structural_int(d, Env(env_node, cls)) for d, cls in chain.dims)
+    return TypeInfo(chain.builtin, chain.scope, mod, chain.prefixes, dims, chain.connector)
+
+
+def _chain(scope: Scope, ref: ast.ComponentRef) -> _Chain:
     if ref.dotted in BUILTIN_TYPES:
-        return TypeInfo(ref.dotted, None, EMPTY, ast.Prefixes(), (), False)
+        return _Chain(ref.dotted, None, (), ast.Prefixes(), (), False)
     if ref.dotted == "StateSelect":  # the built-in enumeration, values kept as strings
-        return TypeInfo("String", None, EMPTY, ast.Prefixes(), (), False)
+        return _Chain("String", None, (), ast.Prefixes(), (), False)
     cls = resolve_class(scope, ref)
-    mod, prefixes, dims, connector = EMPTY, ast.Prefixes(), (), False
+    steps, prefixes, dims, connector = [], ast.Prefixes(), [], False
     while True:
         connector = connector or cls.kind == "connector"
         exts = [e for e in cls.cls.elements if isinstance(e, ast.Extends)]
         comps = [e for e in cls.cls.elements if isinstance(e, ast.Component)]
         if cls.cls.short_prefixes is not None:
             prefixes = _join_prefixes(prefixes, cls.cls.short_prefixes)
-        if cls.cls.short_dims:
-            dims += tuple(ctx.structural_int(d, Env(env_node, cls)) for d in cls.cls.short_dims)
+        dims.extend((d, cls) for d in cls.cls.short_dims)
         if len(exts) != 1 or comps or cls.cls.equations:
-            return TypeInfo(None, cls, mod, prefixes, dims, connector)
+            return _Chain(None, cls, tuple(steps), prefixes, tuple(dims), connector)
         if exts[0].name.dotted in BUILTIN_TYPES:
-            mod = merge(mod, from_ast(exts[0].modification, Env(env_node, cls)))
-            return TypeInfo(exts[0].name.dotted, None, mod, prefixes, dims, connector)
+            steps.append((cls, exts[0].modification))
+            return _Chain(exts[0].name.dotted, None, tuple(steps), prefixes, tuple(dims),
+                          connector)
         base = resolve_class(cls, exts[0].name)
         if cls.cls.short_prefixes is None and cls.kind != "type":
-            return TypeInfo(None, cls, mod, prefixes, dims, connector)
-        mod = merge(mod, from_ast(exts[0].modification, Env(env_node, cls)))
+            return _Chain(None, cls, tuple(steps), prefixes, tuple(dims), connector)
+        steps.append((cls, exts[0].modification))
         cls = base
 
 
