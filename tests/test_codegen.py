@@ -98,6 +98,21 @@ def test_chain_rhs_matches_hand_written_numpy():
     np.testing.assert_allclose(functions(c)["rhs"](0.0, x), want, rtol=1e-13)
 
 
+@pytest.mark.parametrize("name", sorted(MODELS))
+def test_outputs_over_many_points_match_point_by_point(name):
+    c = compiled(name)
+    fns = functions(c)
+    rng = np.random.default_rng(5)
+    t = np.linspace(0.0, 2.0, 9)
+    X = rng.uniform(-0.8, 0.8, (9, c.n_states))
+    one = np.array([fns["outputs"](ti, xi) for ti, xi in zip(t, X)])
+    if fns["outputs_many"] is None:  # models with numeric system solves go point by point
+        assert c.systems
+        return
+    many = np.column_stack(np.broadcast_arrays(*fns["outputs_many"](t, X)))
+    np.testing.assert_allclose(many, one, rtol=1e-14, atol=1e-15)
+
+
 def test_large_chain_uses_vector_mode():
     assert compile_causal(chain(60), use_cache=False).mode == "vector"
     assert compiled("mass_spring").mode == "scalar"

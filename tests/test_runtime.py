@@ -326,6 +326,16 @@ def test_result_access_and_stats():
     assert set(s.wall) >= {"parameters", "initialization", "integration", "output", "total"}
 
 
+def test_failing_output_expression_is_reported_with_its_time():
+    """y = sqrt(x) is only recorded, never integrated: x < 0 after t = 1 must be an error
+    (numpy over many points gives nan there; the runtime re-evaluates such rows one by one)."""
+    x = S("x")
+    m = build("Sqrt", ["x"], [Assign(D("x"), sympy.Integer(-1)), Assign(S("y"), sympy.sqrt(x))],
+              algebraics=["y"], initial=[eq(x - 1, "x = 1")])
+    with pytest.raises(SimulationError, match="outputs failed at time 1.1: math domain error"):
+        run(m, stop=2.0, interval=0.1, method="RK45")
+
+
 def test_output_points_end_exactly_at_stop():
     t = output_times(0.0, 1.0, 0.3)
     np.testing.assert_allclose(t, [0.0, 0.3, 0.6, 0.9, 1.0])

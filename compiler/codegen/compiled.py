@@ -10,6 +10,8 @@ cache imports neither sympy, lark nor networkx. The generated module (see
         "starts"()            -> list  state start values (guesses for initialization)
         "rhs"(t, x)           -> ndarray  state derivatives (x: float64 ndarray)
         "outputs"(t, x)       -> list  values of `output_names`
+        "outputs_many"(t, X)  -> list  the same over arrays of points (t: (m,), X: (m, n));
+                                       None when the model has system solves
         "jac"(t, x)           -> list  d(derivatives)/d(states) at (jac_rows, jac_cols)
         "init_direct"(t)      -> list  values of the states fixed directly (init_direct)
         "init_residuals"(t, x)-> list  residuals of every initial equation

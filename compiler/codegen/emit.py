@@ -100,7 +100,7 @@ class Emitter:
         lhs = self.code_of(s.target)
         comment = "" if s.target[0] in "@$" else f"  # {s.target}"
         out = [f"{ind}{lhs} = {self.pr(s.expr)}{comment}"]
-        if s.guard is not None:
+        if s.guard is not None and not self.pr.vector:  # arrays: a zero gives inf/nan rows
             out.append(f"{ind}if not {lhs}: raise _singular(SYSTEMS[{s.guard}], {at})")
         return out
 

@@ -22,7 +22,7 @@ from compiler.codegen.lower import (
     TIME_NAME, Lowering, NewtonSolve, LinearSolve, Step, defines, hoist_steps, names_in,
     needed, share_subexpressions, uses,
 )
-from compiler.codegen.printer import SCALAR_PRELUDE, CodegenError, Printer
+from compiler.codegen.printer import SCALAR_PRELUDE, CodegenError, Printer, Unsupported
 
 
 
@@ -267,12 +267,14 @@ class Generator:
         lines += [f"{ind}def starts():", f"{ind}    return [{starts}]"]
         lines += rhs_body
         lines += self.outputs_function(em, outputs, ind)
+        lines += self.outputs_many_function(em, outputs, ind)
         lines += self.jac_function(em, jac_items, entries, has_jac, ind)
         lines += self.init_functions(em, outputs, init, ind)
         lines += self.relation_functions(em, ind)
         lines.append(f"{ind}return {{'starts': starts, 'rhs': rhs, 'outputs': outputs, "
                      f"'jac': jac, 'init_direct': init_direct, "
                      f"'init_residuals': init_residuals, 'crossings': crossings, "
+                     f"'outputs_many': outputs_many, "
                      f"'time_events': time_events}}")
         return "\n".join(lines) + "\n"
 
@@ -321,6 +323,25 @@ class Generator:
         lines += em.items(self.prog.steps, ind + "    ")
         lines.append(f"{ind}    return [{', '.join(em.code_of(n) for n in outputs)}]")
         return lines
+
+    def outputs_many_function(self, em, outputs, ind) -> list[str]:
+        """outputs_many(t, X): all output points of a segment at once, numpy over time.
+
+        Only for programs of plain steps with numpy counterparts (no system solves); else
+        None and the runtime evaluates point by point.
+        """
+        if any(not isinstance(i, Step) for i in self.prog.steps):
+            return [f"{ind}outputs_many = None"]
+        vec = Emitter(self.prog, self.low.real, self.low.fresh)
+        vec.names, vec.pr = em.names, Printer(em.names, vector=True)
+        lines = [f"{ind}def outputs_many(t, X):"]
+        if self.prog.states:
+            lines.append(f"{ind}    {', '.join(em.code_of(s) for s in self.prog.states)}, = X.T")
+        try:
+            lines += vec.items(self.prog.steps, ind + "    ")
+        except (CodegenError, Unsupported):
+            return [f"{ind}outputs_many = None"]
+        return lines + [f"{ind}    return [{', '.join(em.code_of(n) for n in outputs)}]"]
 
     def jac_function(self, em, items, entries, has_jac, ind) -> list[str]:
         lines = [f"{ind}def jac(t, x):"]

@@ -196,6 +196,8 @@ class Printer:
     def _function(self, e) -> tuple[str, int]:
         name = type(e).__name__
         fn = self.funcs.get(name)
+        if fn is None and self.vector and name in _SCALAR_FUNCS:
+            raise Unsupported(name)
         if fn is None:
             raise CodegenError(f"code generation does not support the function '{name}' in {e}")
         args = [self(a) for a in e.args]

@@ -40,6 +40,7 @@ DEFAULT_METHOD = "LSODA"
 MAX_OUTPUT_POINTS = 10_000_000
 SPARSE_MIN_STATES = 60  # BDF/Radau get a sparse Jacobian from this size if it is sparse
 MAX_INIT_EVENT_ITERATIONS = 20
+MIN_VECTOR_OUTPUTS = 8  # fewer buffered output points are evaluated one by one
 
 
 def simulate(compiled, start=None, stop=None, interval=None, tolerance=None, method=None,
@@ -158,26 +159,51 @@ class Integration:
 
     def run(self, x0, times) -> np.ndarray:
         values = np.empty((len(times), len(self.c.output_names)))
+        self.buffer = []
         self.output(times[:1], np.asarray(x0, dtype=float)[None, :], values, 0)
         try:
             if self.c.n_states == 0:
                 self.without_states(times, values)
             else:
                 self.segments(np.asarray(x0, dtype=float), times, values)
+            self.flush(values)
         finally:
             self.progress.close()
         return values
 
     def output(self, times, states, values, k) -> None:
-        t = _time.perf_counter()
-        record(self.events.fns["outputs"], times, states, values, k)
-        self.output_wall += _time.perf_counter() - t
+        """Output points are buffered per segment: its relations hold for all of them."""
+        self.buffer.append((k, times, states))
+
+    def flush(self, values) -> None:
+        """Evaluate the buffered output points (numpy over time where the model allows)."""
+        if not self.buffer:
+            return
+        t0 = _time.perf_counter()
+        k = self.buffer[0][0]
+        times = np.concatenate([b[1] for b in self.buffer])
+        states = np.concatenate([b[2] for b in self.buffer])
+        self.buffer = []
+        many = self.events.fns["outputs_many"]
+        if many is not None and len(times) >= MIN_VECTOR_OUTPUTS:
+            block = values[k:k + len(times)]
+            with np.errstate(all="ignore"):
+                for i, column in enumerate(many(times, states)):
+                    block[:, i] = column
+            bad = np.flatnonzero(~np.all(np.isfinite(block), axis=1))
+            for j in bad.tolist():  # redo point by point: scalar code reports the failure
+                record(self.events.fns["outputs"], times[j:j + 1], states[j:j + 1], values,
+                       k + j)
+        else:
+            record(self.events.fns["outputs"], times, states, values, k)
+        self.output_wall += _time.perf_counter() - t0
 
     def without_states(self, times, values) -> None:
         empty = np.zeros((1, 0))
         for k in range(1, len(times)):
             self.events.settle(float(times[k]), empty[0], time_event=True)
             self.output(times[k:k + 1], empty, values, k)
+            self.flush(values)
 
     def segments(self, x, times, values) -> None:
         """Integrate from event to event: a segment ends at the next time event or stop."""
@@ -188,6 +214,7 @@ class Integration:
             solver = self.solver(t, x, t_end)
             k, t, x, state_event = self.advance(solver, times, values, k)
             self.count(solver)
+            self.flush(values)
             if state_event:
                 ev.settle(t, x)
             elif t < stop:
@@ -216,7 +243,7 @@ class Integration:
             if k < nt and times[k] <= t:
                 j = int(np.searchsorted(times, t, side="right"))
                 dense = dense or solver.dense_output()
-                self.output(times[k:j], dense(times[k:j]).T, values, k)
+                self.output(times[k:j], dense(times[k:j]).T.reshape(j - k, -1), values, k)
                 k = j
             self.progress.update(t)
             if crossed:
