@@ -13,6 +13,8 @@ the start values (parameter defaults and start values) and stays fixed for the r
 """
 from __future__ import annotations
 
+import heapq
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -20,6 +22,7 @@ import sympy
 
 from compiler.dae import DAE
 from compiler.structure.causal import DummyChoice
+from compiler.structure.derivatives import partials
 from compiler.structure.report import names, structure_error
 from compiler.structure.startpoint import start_point, to_float
 from compiler.structure.system import System
@@ -28,6 +31,7 @@ DUMMY_RANK = {"never": 0, "avoid": 2, "default": 3, "prefer": 4, "always": 5}
 DERIVATIVE_RANK = 1  # the antiderivative is itself a derivative symbol (der(x) as a state)
 PIVOT_TOLERANCE = 1e-9  # relative to the largest entry: below it a pivot counts as zero
 FIXED_PREFERENCE = 1e-2  # keep a fixed-start state unless the alternative pivot is this small
+NONE = (0.0, math.inf, math.inf)  # an empty heap's top: no entry, value 0
 
 
 @dataclass(frozen=True)
@@ -71,62 +75,120 @@ def components(rows, incidence, columns: set) -> list[tuple[list, list]]:
     return [(rs, sorted(cs, key=lambda s: s.name)) for rs, cs in groups.values()]
 
 
-def jacobian(system: System, rows, columns) -> list[list]:
-    """Symbolic d residual / d column (sparse: only for columns in the row's incidence)."""
+def jacobian(system: System, rows, columns) -> list[dict]:
+    """Symbolic d residual / d column, sparse: per row {column index: nonzero expr}, computed
+    only for the columns in the row's incidence."""
+    index = {c: j for j, c in enumerate(columns)}
     out = []
     for r in rows:
-        residual, inc = system.equations[r].residual, system.incidence[r]
-        out.append([sympy.diff(residual, c) if c in inc else sympy.Integer(0) for c in columns])
+        incident = [c for c in system.incidence[r] if c in index]
+        derivatives = partials(system.equations[r].residual, incident)
+        out.append({index[c]: derivatives[c] for c in incident if derivatives[c] != 0})
     return out
 
 
-def numeric(matrix, point) -> np.ndarray:
-    values = [[to_float(e.xreplace(point), {}) if e != 0 else 0.0 for e in row] for row in matrix]
-    array = np.array([[v if v is not None else np.nan for v in row] for row in values], float)
-    return np.nan_to_num(array, nan=0.0, posinf=0.0, neginf=0.0)
+def entry_value(expr, point) -> float:
+    """An entry at the point; what cannot be evaluated, or is not finite, counts as 0."""
+    value = to_float(expr.xreplace(point), {})
+    return value if value is not None and math.isfinite(value) else 0.0
 
 
-def best(a: np.ndarray, rows, cols):
-    """(|pivot|, row, col) of the largest entry in the submatrix, or (0, None, None)."""
-    if not rows or not cols:
-        return 0.0, None, None
-    sub = np.abs(a[np.ix_(rows, cols)])
-    i, j = np.unravel_index(int(np.argmax(sub)), sub.shape)
-    return float(sub[i, j]), rows[i], cols[j]
+def numeric(matrix: list[dict], point) -> list[dict]:
+    return [{j: entry_value(e, point) for j, e in row.items()} for row in matrix]
 
 
-def next_pivot(a, rows, free, groups, tol):
-    """The pivot (row, col) chosen by preference, or None if the remaining rows are singular."""
-    for rank in sorted({g[0] for g in groups}):
-        in_rank = [c for c in free if groups[c][0] == rank]
-        top, r, c = best(a, rows, in_rank)
-        if top <= tol:
-            continue
-        loose, rl, cl = best(a, rows, [c for c in in_rank if groups[c][1] == 0])
-        if loose > max(tol, FIXED_PREFERENCE * top):
-            return rl, cl
-        return r, c
-    return None
+class Elimination:
+    """Gaussian elimination with preference-ordered full pivoting on a sparse matrix.
+
+    Rows are {column: value} dicts. The pivot is the largest entry of the active rows among
+    the free columns of the most preferred stateSelect rank that has one above tolerance (ties:
+    lowest row, then lowest column), kept in one heap per (rank, fixed) with lazy deletion.
+    Only free columns are updated (a chosen column is never read again), so each step costs
+    the entries it changes. The values are those of the dense elimination, operation by
+    operation.
+    """
+
+    def __init__(self, rows: list[dict], groups: list[tuple]):
+        self.rows = [dict(r) for r in rows]
+        self.groups = groups
+        self.active = set(range(len(rows)))
+        self.free = set(range(len(groups)))
+        self.by_column: dict = {}
+        self.heaps: dict = {}
+        for i, row in enumerate(self.rows):
+            for j, v in row.items():
+                self.by_column.setdefault(j, set()).add(i)
+                self.push(i, j, v)
+        largest = max((abs(v) for row in self.rows for v in row.values()), default=0.0)
+        self.tol = PIVOT_TOLERANCE * max(1.0, largest)
+        self.ranks = sorted({g[0] for g in groups})
+
+    def push(self, i: int, j: int, value: float) -> None:
+        rank, fixed = self.groups[j]
+        heapq.heappush(self.heaps.setdefault((rank, fixed == 0), []), (-abs(value), i, j))
+
+    def top(self, key) -> tuple:
+        """(-|value|, row, col) of the largest valid entry of a heap, or `NONE`."""
+        heap = self.heaps.get(key, [])
+        while heap:
+            negative, i, j = heap[0]
+            if i in self.active and j in self.free and abs(self.rows[i].get(j, 0.0)) == -negative:
+                return heap[0]
+            heapq.heappop(heap)
+        return NONE
+
+    def next_pivot(self):
+        """The pivot (row, col) chosen by preference, or None if the remaining rows are singular."""
+        for rank in self.ranks:
+            loose = self.top((rank, True))
+            best = min(loose, self.top((rank, False)))  # ties: lowest row, then lowest column
+            if -best[0] <= self.tol:
+                continue
+            if -loose[0] > max(self.tol, FIXED_PREFERENCE * -best[0]):
+                return loose[1], loose[2]
+            return best[1], best[2]
+        return None
+
+    def eliminate(self, r: int, c: int) -> float:
+        """Take pivot (r, c): remove row r and column c, update the other rows; |pivot|."""
+        self.active.discard(r)
+        self.free.discard(c)
+        pivot_row, pivot = self.rows[r], self.rows[r][c]
+        updates = [(j, v) for j, v in pivot_row.items() if j in self.free]
+        for i in self.by_column.pop(c, ()):
+            row = self.rows[i]
+            if i not in self.active or row.get(c, 0.0) == 0.0:
+                continue
+            factor = row[c] / pivot
+            for j, v in updates:
+                value = row.get(j, 0.0) - factor * v
+                row[j] = value
+                self.by_column.setdefault(j, set()).add(i)
+                self.push(i, j, value)
+        return abs(float(pivot))
+
+    def run(self):
+        chosen, pivots = [], []
+        while self.active:
+            pick = self.next_pivot()
+            if pick is None:
+                return None, None
+            pivots.append(self.eliminate(*pick))
+            chosen.append(pick[1])
+        return chosen, pivots
+
+
+def pick_sparse(rows: list[dict], groups: list[tuple]):
+    """Column indices making a nonsingular square submatrix, by preference; None if none does.
+
+    `rows` are {column index: value}; `groups[j]` is (stateSelect rank, fixed) of column j."""
+    return Elimination(rows, groups).run()
 
 
 def pick_columns(a: np.ndarray, groups: list[tuple]):
-    """Column indices making a nonsingular square submatrix, by preference; None if none does."""
-    a = a.copy()
-    rows, free = list(range(a.shape[0])), list(range(a.shape[1]))
-    tol = PIVOT_TOLERANCE * max(1.0, float(np.abs(a).max(initial=0.0)))
-    chosen, pivots = [], []
-    while rows:
-        pick = next_pivot(a, rows, free, groups, tol)
-        if pick is None:
-            return None, None
-        r, c = pick
-        rows.remove(r)
-        free.remove(c)
-        if rows:
-            a[rows, :] -= np.outer(a[rows, c] / a[r, c], a[r, :])
-        chosen.append(c)
-        pivots.append(abs(float(a[r, c])))
-    return chosen, pivots
+    """`pick_sparse` for a dense matrix."""
+    rows = [{j: float(v) for j, v in enumerate(row) if v != 0.0} for row in np.asarray(a, float)]
+    return pick_sparse(rows, groups)
 
 
 def perturbed(point: dict, symbols) -> dict:
@@ -155,14 +217,15 @@ class Selector:
         system = self.system
         matrix = jacobian(system, rows, columns)
         groups = [priority(system, c) for c in columns]
-        chosen, pivots = pick_columns(numeric(matrix, self.point), groups)
+        chosen, pivots = pick_sparse(numeric(matrix, self.point), groups)
         if chosen is None:
-            chosen, pivots = pick_columns(numeric(matrix, perturbed(self.point, system.unknowns)),
-                                          groups)
+            chosen, pivots = pick_sparse(numeric(matrix, perturbed(self.point, system.unknowns)),
+                                         groups)
         if chosen is None:
             raise self.singular(rows, columns)
-        static = all(matrix[i][j].free_symbols <= system.parameters
-                     for i in range(len(rows)) for j in chosen)
+        taken = set(chosen)
+        static = all(e.free_symbols <= system.parameters
+                     for row in matrix for j, e in row.items() if j in taken)
         return DummyChoice(tuple(system.equations[r] for r in rows), tuple(columns),
                            tuple(columns[j] for j in chosen), static, tuple(pivots))
 
