@@ -216,3 +216,18 @@ end Top;
         flat_of(tmp_path, src, "Top")
     assert "cannot connect 'r.p'" in info.value.message
     assert info.value.span.line == src[:src.index("connect(r.p")].count("\n") + 1
+
+
+def test_value_import_of_a_package_constant(tmp_path):
+    flat = flat_of(tmp_path, """
+package P
+  constant Real c = 2.5;
+end P;
+model Top
+  import P.c;
+  Real x(start = 0, fixed = true);
+equation
+  der(x) = c;
+end Top;
+""", "Top")
+    assert flat.equations[0].rhs == sympy.Float(2.5)

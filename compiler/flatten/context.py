@@ -212,6 +212,11 @@ class Flattener:
         names = [p.name for p in ref.parts]
         if names[0] == "StateSelect" and len(names) == 2 and names[1] in STATE_SELECT:
             return names[1]
+        imported = self._value_import(names[0], env) if not ref.global_ else None
+        if imported is not None:  # `import A.B.c;` makes `c` stand for the constant A.B.c
+            parts = tuple(ast.RefPart(n, (), ref.span) for n in imported.split("."))
+            ref = ast.ComponentRef(parts + ref.parts[1:], True, ref.span)
+            names = [p.name for p in ref.parts]
         for k in range(len(names) - 1, 0, -1):
             head = ast.ComponentRef(ref.parts[:k], ref.global_, ref.span)
             try:
@@ -229,6 +234,16 @@ class Flattener:
             return self._constant_value(self._value_of(self.walk(node, rest, env), ref), ref)
         raise NameLookupError(f"unknown name '{ref.dotted}'", ref.span,
                               self._near(env.node, names[0]) if env.node and env.node.scope else ())
+
+    def _value_import(self, name: str, env: Env):
+        """The qualified name an import of an enclosing class gives `name`, if it is not a class."""
+        s = env.lex
+        while s is not None:
+            q = s.imported(name)
+            if q is not None:
+                return q if self.registry.lookup(q) is None else None
+            s = s.parent
+        return None
 
     def _package_node(self, scope: Scope) -> Node:
         node = self._packages.get(scope.qualname)
