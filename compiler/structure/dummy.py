@@ -103,14 +103,16 @@ class Elimination:
     Rows are {column: value} dicts. The pivot is the largest entry of the active rows among
     the free columns of the most preferred stateSelect rank that has one above tolerance (ties:
     lowest row, then lowest column), kept in one heap per (rank, fixed) with lazy deletion.
-    Only free columns are updated (a chosen column is never read again), so each step costs
-    the entries it changes. The values are those of the dense elimination, operation by
-    operation.
+    The values are those of the dense elimination, operation by operation, but computed only
+    where they are read: a chosen column is never updated again, and the columns of a rank
+    that the pivot search has not reached yet are brought up to date (by replaying the row
+    operations in order) only when it does; a chain of prefer-states never fills them in.
     """
 
     def __init__(self, rows: list[dict], groups: list[tuple]):
         self.rows = [dict(r) for r in rows]
         self.groups = groups
+        self.rank = [g[0] for g in groups]
         self.active = set(range(len(rows)))
         self.free = set(range(len(groups)))
         self.by_column: dict = {}
@@ -121,7 +123,9 @@ class Elimination:
                 self.push(i, j, v)
         largest = max((abs(v) for row in self.rows for v in row.values()), default=0.0)
         self.tol = PIVOT_TOLERANCE * max(1.0, largest)
-        self.ranks = sorted({g[0] for g in groups})
+        self.ranks = sorted(set(self.rank))
+        self.current = self.ranks[0] if self.ranks else 0  # columns up to this rank are current
+        self.history: list = []  # per step: (pivot row, [(row, factor), ...])
 
     def push(self, i: int, j: int, value: float) -> None:
         rank, fixed = self.groups[j]
@@ -140,6 +144,8 @@ class Elimination:
     def next_pivot(self):
         """The pivot (row, col) chosen by preference, or None if the remaining rows are singular."""
         for rank in self.ranks:
+            if rank > self.current:
+                self.catch_up(rank)
             loose = self.top((rank, True))
             best = min(loose, self.top((rank, False)))  # ties: lowest row, then lowest column
             if -best[0] <= self.tol:
@@ -149,23 +155,35 @@ class Elimination:
             return best[1], best[2]
         return None
 
+    def catch_up(self, rank) -> None:
+        """Apply the row operations made so far, in order, to the columns of `rank`."""
+        for r, targets in self.history:
+            updates = [(j, v) for j, v in self.rows[r].items() if self.rank[j] == rank]
+            if updates:
+                self.apply(targets, updates)
+        self.current = rank
+
     def eliminate(self, r: int, c: int) -> float:
         """Take pivot (r, c): remove row r and column c, update the other rows; |pivot|."""
         self.active.discard(r)
         self.free.discard(c)
         pivot_row, pivot = self.rows[r], self.rows[r][c]
-        updates = [(j, v) for j, v in pivot_row.items() if j in self.free]
-        for i in self.by_column.pop(c, ()):
+        targets = [(i, self.rows[i][c] / pivot) for i in sorted(self.by_column.pop(c, ()))
+                   if i in self.active and self.rows[i].get(c, 0.0) != 0.0]
+        self.history.append((r, targets))
+        self.apply(targets, [(j, v) for j, v in pivot_row.items()
+                             if j in self.free and self.rank[j] <= self.current])
+        return abs(float(pivot))
+
+    def apply(self, targets, updates) -> None:
+        """row_i -= factor * pivot row, on the `updates` (column, pivot-row value) only."""
+        for i, factor in targets:
             row = self.rows[i]
-            if i not in self.active or row.get(c, 0.0) == 0.0:
-                continue
-            factor = row[c] / pivot
             for j, v in updates:
                 value = row.get(j, 0.0) - factor * v
                 row[j] = value
                 self.by_column.setdefault(j, set()).add(i)
                 self.push(i, j, value)
-        return abs(float(pivot))
 
     def run(self):
         chosen, pivots = [], []

@@ -14,6 +14,7 @@ import dataclasses
 import sympy
 
 from compiler.dae import DaeEquation, der_symbol
+from compiler.structure.derivatives import partials
 from compiler.structure.matching import maximum_matching
 from compiler.structure.report import structure_error
 from compiler.structure.system import System, incidence_of
@@ -123,16 +124,16 @@ class IndexReduction:
 
     def time_derivative(self, eq: DaeEquation) -> DaeEquation:
         r = eq.residual
-        terms = []
-        for s in sorted(r.free_symbols, key=lambda s: s.name):
-            if s == self.system.time:
-                terms.append(sympy.diff(r, s))
-            elif s in self.unknowns:
-                terms.append(sympy.diff(r, s) * self.new_derivative(s))
-            elif s in self.system.inputs:
+        symbols = sorted(r.free_symbols, key=lambda s: s.name)
+        for s in symbols:
+            if s in self.system.inputs and s != self.system.time and s not in self.unknowns:
                 raise structure_error(
                     f"index reduction needs the time derivative of the input `{s.name}`, "
                     "which is not available", [eq])
+        varying = [s for s in symbols if s == self.system.time or s in self.unknowns]
+        derivatives = partials(r, varying)
+        terms = [derivatives[s] if s == self.system.time
+                 else derivatives[s] * self.new_derivative(s) for s in varying]
         return dataclasses.replace(eq, residual=sympy.Add(*terms), text=f"der({eq.text or r})")
 
     def result(self) -> System:
