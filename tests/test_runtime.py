@@ -205,15 +205,6 @@ def test_relation_loop_that_never_settles_is_reported():
         run(m)
 
 
-def test_when_clauses_are_refused_until_the_hybrid_runtime_lands():
-    from compiler.dae import WhenClause
-
-    m = build("When", ["x"], [Assign(D("x"), S("x"))], initial=[eq(S("x") - 1, "x = 1")],
-              when_clauses=[WhenClause(((S("x") > 2, ()),))])
-    with pytest.raises(UsageError, match="when-clauses"):
-        run(m)
-
-
 # parameters --------------------------------------------------------------------------------
 def test_parameter_override_changes_the_trajectory():
     r = run(mass_spring(), params={"k": 9.0, "x0": 0.5}, method="DOP853")

@@ -33,6 +33,7 @@ import numpy as np
 {prelude}from compiler.runtime.support import newton as _newton, newton1 as _newton1, singular as _singular, missing_parameter as _missing
 _array = np.array
 _zeros = np.zeros
+_cumsum = np.cumsum
 _solve = np.linalg.solve
 _LinAlgError = np.linalg.LinAlgError
 SYSTEMS = {systems!r}
@@ -62,16 +63,16 @@ class Names:
 
 
 class Emitter:
-    def __init__(self, prog, real, fresh):
+    def __init__(self, prog, syms, fresh):
         self.prog = prog
-        self.real = real
+        self.syms = syms
         self.fresh = fresh
         self.names = Names(prog.states, prog.knowns)
         self.pr = Printer(self.names)
         self.lines: list[str] = []
 
     def sym(self, name):
-        return self.real.symbol(name)
+        return self.syms.symbol(name)
 
     def code_of(self, name: str) -> str:
         return self.names(name)
@@ -152,14 +153,14 @@ class Emitter:
         body = ind + "    "
         z = ", ".join(self.code_of(u) for u in item.unknowns)
         out.append(f"{body}{z} = z" if n == 1 else f"{body}{z}, = z")
-        prop = Propagator(self.real, self.fresh)
+        prop = Propagator(self.syms, self.fresh)
         D = {u: {u: 1} for u in item.unknowns}
         temps: list = []
         prop.steps(item.inner, D, temps)
         rows = [prop.named(prop.total(r, D), temps) for r in item.residuals]
         res = [self.fresh("r") for _ in item.residuals]
         steps = list(item.inner) + [Step(name, r) for name, r in zip(res, item.residuals)] + temps
-        out += self.items(share_subexpressions(steps, self.real, self.fresh), body, "None")
+        out += self.items(share_subexpressions(steps, self.syms, self.fresh), body, "None")
         jac = [[self.pr(rows[i].get(u, 0)) for u in item.unknowns] for i in range(n)]
         rcode = [self.code_of(r) for r in res]
         if n == 1:

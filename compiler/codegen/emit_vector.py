@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 import sympy
 
-from compiler.codegen.lower import TIME_NAME, LinearSolve, NewtonSolve, Step, defines, uses
+from compiler.codegen.lower import TIME_NAME, Step, defines, names_in, uses
 from compiler.codegen.printer import _NUMPY_FUNCS, CodegenError, Printer, Unsupported
 
 MIN_GROUP = 4  # fewer alike steps than this stay scalar
@@ -96,17 +96,20 @@ class Template:
 
 
 @dataclass
-class Group:
-    depth: int
-    template: Template  # of the first member
-    members: list = field(default_factory=list)  # (target, leaves)
+class Unit:
+    """One piece of the vector rhs, in evaluation order.
+
+    kind 'group': members evaluated as one numpy expression (no member uses another);
+    kind 'scan': members form a chain m_j = m_(j-1) + r_j: the head is evaluated as a scalar,
+    the r_j as one numpy expression, then one in-place cumulative sum;
+    kind 'scalar': one item (a step that does not group, or a system solve).
+    """
+
+    kind: str
+    members: list = field(default_factory=list)  # (step, leaves) in slot order
+    template: Template | None = None  # of the first member (scan: of its r_j)
+    item: object = None
     slots: range = range(0)
-
-
-@dataclass
-class Scalar:
-    depth: int
-    item: object
 
 
 class VectorPlan:
@@ -115,12 +118,9 @@ class VectorPlan:
         self.const = prog.constants
         self.items = rhs_items
         self.alias: dict = {}
-        self.depth = {s: 0 for s in prog.states}
-        self.groups: list[Group] = []
-        self.scalars: list[Scalar] = []
         self.slot = {s: i for i, s in enumerate(prog.states)}
         self.const_slots: dict = {}
-        self.classify()
+        self.units = self.schedule(self.classify())
         self.allocate()
 
     def resolve(self, name: str) -> str:
@@ -128,12 +128,12 @@ class VectorPlan:
             name = self.alias[name]
         return name
 
-    def depth_of(self, names) -> int:
-        hot = [self.resolve(n) for n in names if n not in self.const and n != TIME_NAME]
-        return 1 + max((self.depth.get(n, 0) for n in hot), default=0)
+    def hot(self, names) -> list:
+        return [self.resolve(n) for n in names if n not in self.const and n != TIME_NAME]
 
-    def classify(self) -> None:
-        by_key: dict = {}
+    def classify(self) -> list:
+        """(item, template | None) per item; trivial copies become aliases."""
+        entries = []
         for item in self.items:
             if isinstance(item, Step) and item.guard is None and isinstance(item.expr, sympy.Symbol) \
                     and item.expr.name not in self.const and item.expr.name != TIME_NAME:
@@ -145,50 +145,155 @@ class VectorPlan:
                     template = Template(item.expr, self.const)
                 except Unsupported:
                     template = None
-            if template is None:
-                d = self.depth_of(uses(item))
-                for t in defines(item):
-                    self.depth[t] = d
-                self.scalars.append(Scalar(d, item))
-                continue
-            d = self.depth_of([n for _, n in template.leaves])
-            self.depth[item.target] = d
-            group = by_key.get((d, template.sig))
-            if group is None:
-                group = by_key[(d, template.sig)] = Group(d, template)
-                self.groups.append(group)
-            group.members.append((item, template.leaves))
-        small = [g for g in self.groups if len(g.members) < MIN_GROUP]
-        self.groups = [g for g in self.groups if len(g.members) >= MIN_GROUP]
-        for g in small:
-            self.scalars.extend(Scalar(g.depth, step) for step, _ in g.members)
-        self.scalars.sort(key=lambda s: s.depth)  # stable: keeps program order per depth
-        self.group_targets = {step.target for g in self.groups for step, _ in g.members}
+            entries.append((item, template))
+        return entries
 
+    # scheduling --------------------------------------------------------------------------
+    def schedule(self, entries) -> list:
+        """List scheduling into units: steps of one template class are batched whenever they
+        are ready together (all of a class at once if possible, else the largest ready part),
+        chains m_j = m_(j-1) + r_j become scans, everything else is a scalar unit."""
+        nodes = self.nodes(entries)
+        producer = {}
+        for i, (_, _, _, defs, _) in enumerate(nodes):
+            for n in defs:
+                producer[n] = i
+        users = [[] for _ in nodes]
+        waiting = []
+        for i, (_, _, _, _, used) in enumerate(nodes):
+            deps = {producer[r] for r in self.hot(used) if r in producer} - {i}
+            waiting.append(len(deps))
+            for j in deps:
+                users[j].append(i)
+        remaining: dict = {}
+        for key, *_ in nodes:
+            remaining[key] = remaining.get(key, 0) + 1
+        ready: dict = {}
+        for i, w in enumerate(waiting):
+            if w == 0:
+                ready.setdefault(nodes[i][0], []).append(i)
+        units = []
+        while ready:
+            key = max(ready, key=lambda k: (len(ready[k]) == remaining[k], len(ready[k]),
+                                            -ready[k][0]))
+            batch = ready.pop(key)
+            remaining[key] -= len(batch)
+            units.extend(self.unit(nodes, batch))
+            for i in batch:
+                for j in users[i]:
+                    waiting[j] -= 1
+                    if waiting[j] == 0:
+                        ready.setdefault(nodes[j][0], []).append(j)
+        if sum(remaining.values()):
+            raise AssertionError("cyclic dependencies in the rhs program")  # a lowering bug
+        return units
+
+    def nodes(self, entries) -> list:
+        """(key, kind, payload, defined names, used names) per schedulable node."""
+        classes: dict = {}
+        for item, template in entries:
+            if template is not None:
+                classes.setdefault(template.sig, []).append((item, template))
+        in_scan = {}
+        for members in classes.values():
+            for chain in self.chains(members):
+                for step, _ in chain[0]:
+                    in_scan[step.target] = chain
+        nodes, done = [], set()
+        for item, template in entries:
+            chain = in_scan.get(getattr(item, "target", None))
+            if chain is not None:
+                if id(chain) not in done:
+                    done.add(id(chain))
+                    steps = [s for s, _ in chain[0]]
+                    used = set().union(*(names_in(s.expr) for s in steps))
+                    nodes.append((("scan", id(chain)), "scan", chain,
+                                  [s.target for s in steps], used))
+            elif template is None:
+                nodes.append((("scalar", id(item)), "scalar", item, defines(item), uses(item)))
+            else:
+                nodes.append((template.sig, "group", (item, template), [item.target],
+                              names_in(item.expr)))
+        return nodes
+
+    def unit(self, nodes, batch) -> list:
+        kind = nodes[batch[0]][1]
+        if kind == "scalar":
+            return [Unit("scalar", item=nodes[batch[0]][2])]
+        if kind == "scan":
+            chain, template = nodes[batch[0]][2]
+            return [Unit("scan", members=list(chain), template=template)]
+        members = [nodes[i][2] for i in batch]
+        if len(members) < MIN_GROUP:
+            return [Unit("scalar", item=step) for step, _ in members]
+        return [Unit("group", members=[(s, t.leaves) for s, t in members],
+                     template=members[0][1])]
+
+    def chains(self, members) -> list:
+        """Chains m_j = m_(j-1) + r_j (r_j of one template) among the steps of a class.
+
+        Returns [(chain, template of r)], chain = [(step, leaves of r_j)], the head first
+        (its leaves None); only chains of at least MIN_GROUP steps.
+        """
+        targets = {step.target for step, _ in members}
+        prev, rest = {}, {}
+        for step, _ in members:
+            e = step.expr
+            if not e.is_Add:
+                return []
+            links = [a for a in e.args if a.is_Symbol and self.resolve(a.name) in targets]
+            if len(links) == 1:
+                prev[step.target] = self.resolve(links[0].name)
+                others = [a for a in e.args if a is not links[0]]
+                rest[step.target] = others[0] if len(others) == 1 else \
+                    sympy.Add(*others, evaluate=False)
+        successors: dict = {}
+        for t, p in prev.items():
+            successors.setdefault(p, []).append(t)
+        nxt = {p: ts[0] for p, ts in successors.items() if len(ts) == 1}
+        linked = set(nxt.values())
+        steps = {step.target: step for step, _ in members}
+        out = []
+        for head in (t for t in steps if t not in linked and t in nxt):
+            chain, templates, t = [(steps[head], None)], [], head
+            while t in nxt:
+                t = nxt[t]
+                try:
+                    templates.append(Template(rest[t], self.const))
+                except Unsupported:
+                    break
+                chain.append((steps[t], templates[-1].leaves))
+            if len(chain) >= MIN_GROUP and len({tp.sig for tp in templates}) == 1:
+                out.append((chain, templates[0]))
+        return out
+
+    # slots -------------------------------------------------------------------------------
     def allocate(self) -> None:
-        """Contiguous slots per group (members sorted by their leaves' slots)."""
-        consumed = {self.resolve(n) for g in self.groups for _, leaves in g.members
-                    for kind, n in leaves if kind == "h"}
-        consumed |= {self.resolve(d) for d in self.prog.derivatives}
+        """Slots in evaluation order: contiguous per group (members sorted by leaf slots)."""
+        consumed = {self.resolve(d) for d in self.prog.derivatives}
+        for u in self.units:
+            for _, leaves in u.members:
+                consumed |= {self.resolve(n) for kind, n in (leaves or ()) if kind == "h"}
+            if u.kind == "scan":
+                consumed |= set(self.hot(names_in(u.members[0][0].expr)))
         self.in_v = consumed
+        self.vector_targets = set()
         nxt = len(self.prog.states)
-        for depth in sorted({g.depth for g in self.groups} | {s.depth for s in self.scalars}):
-            for g in self.groups:
-                if g.depth != depth:
-                    continue
-                g.members.sort(key=lambda m: tuple(self.slot.get(self.resolve(n), -1)
-                                                   for kind, n in m[1] if kind == "h"))
-                g.slots = range(nxt, nxt + len(g.members))
-                for (step, _), s in zip(g.members, g.slots):
-                    self.slot[step.target] = s
-                nxt += len(g.members)
-            for sc in self.scalars:
-                if sc.depth != depth:
-                    continue
-                for t in defines(sc.item):
+        for u in self.units:
+            if u.kind == "scalar":
+                for t in defines(u.item):
                     if t in consumed:
                         self.slot[t] = nxt
                         nxt += 1
+                continue
+            if u.kind == "group":
+                u.members.sort(key=lambda m: tuple(self.slot.get(self.resolve(n), -1)
+                                                   for kind, n in m[1] if kind == "h"))
+            u.slots = range(nxt, nxt + len(u.members))
+            for (step, _), s in zip(u.members, u.slots):
+                self.slot[step.target] = s
+                self.vector_targets.add(step.target)
+            nxt += len(u.members)
         for d in self.prog.derivatives:
             r = self.resolve(d)
             if r not in self.slot:  # a derivative that is a known: filled at bind time
@@ -201,16 +306,20 @@ class VectorPlan:
     def cost(self) -> float:
         n = len(self.prog.states)
         total = VEC_BASE + VEC_STORE + VEC_ELEM * n
-        for g in self.groups:
-            size = len(g.members)
-            total += _ops(g.template.expr) * (VEC_OP + VEC_ELEM * size) + VEC_STORE
-            for j, (kind, _) in enumerate(g.template.leaves):
+        for u in self.units:
+            if u.kind == "scalar":
+                total += _item_cost(u.item, MIXED_OP) + MIXED_READ * len(uses(u.item))
+                total += MIXED_STORE * sum(1 for t in defines(u.item) if t in self.in_v)
+                continue
+            members = u.members if u.kind == "group" else u.members[1:]
+            size = len(members)
+            total += _ops(u.template.expr) * (VEC_OP + VEC_ELEM * size) + VEC_STORE
+            for j, (kind, _) in enumerate(u.template.leaves):
                 if kind == "h":
-                    slots = [self.slot[self.resolve(leaves[j][1])] for _, leaves in g.members]
+                    slots = [self.slot[self.resolve(leaves[j][1])] for _, leaves in members]
                     total += VEC_SLICE if _progression(slots) else VEC_FANCY + VEC_ELEM * size
-        for sc in self.scalars:
-            total += _item_cost(sc.item, MIXED_OP) + MIXED_READ * len(uses(sc.item))
-            total += MIXED_STORE * sum(1 for t in defines(sc.item) if t in self.in_v)
+            if u.kind == "scan":
+                total += VEC_OP + MIXED_OP * _ops(u.members[0][0].expr) + MIXED_STORE
         return total + VEC_FANCY + VEC_ELEM * len(self.prog.derivatives)
 
     # emission ----------------------------------------------------------------------------
@@ -220,20 +329,24 @@ class VectorPlan:
             setup.append(f"{ind}_v[{s}] = {em.code_of(name)}")
         body = [f"{ind}def rhs(t, x):", f"{ind}    _v[:{len(self.prog.states)}] = x"]
         names = _VectorNames(self, em)
-        sub = type(em)(self.prog, em.real, em.fresh)
+        sub = type(em)(self.prog, em.syms, em.fresh)
         sub.names, sub.pr = names, Printer(names)
-        depths = sorted({g.depth for g in self.groups} | {s.depth for s in self.scalars})
         counter = [0]
-        for depth in depths:
-            for g in self.groups:
-                if g.depth == depth:
-                    body.append(self.group_line(g, em, setup, counter, ind + "    "))
-            for sc in self.scalars:
-                if sc.depth == depth:
-                    body += sub.items([sc.item], ind + "    ")
-                    for t in defines(sc.item):
-                        if t in self.in_v:
-                            body.append(f"{ind}    _v[{self.slot[t]}] = {names(t)}")
+        inner = ind + "    "
+        for u in self.units:
+            if u.kind == "group":
+                body.append(self.group_line(u, u.members, u.slots, em, setup, counter, inner))
+            elif u.kind == "scan":
+                head, a, b = u.members[0][0], u.slots.start, u.slots.stop
+                body.append(f"{inner}_v[{a}] = {sub.pr(head.expr)}")
+                body.append(self.group_line(u, u.members[1:], range(a + 1, b), em, setup,
+                                            counter, inner))
+                body.append(f"{inner}_cumsum(_v[{a}:{b}], out=_v[{a}:{b}])")
+            else:
+                body += sub.items([u.item], inner)
+                for t in defines(u.item):
+                    if t in self.in_v:
+                        body.append(f"{inner}_v[{self.slot[t]}] = {names(t)}")
         out = [self.slot[self.resolve(d)] for d in self.prog.derivatives]
         body.append(f"{ind}    return {self.gather(out, setup, counter, ind, copy=True)}")
         return setup + body
@@ -252,10 +365,10 @@ class VectorPlan:
         setup.append(f"{ind}{name} = _array({list(slots)!r}, dtype=np.intp)")
         return f"_v[{name}]"
 
-    def group_line(self, g: Group, em, setup, counter, ind) -> str:
+    def group_line(self, u: Unit, members, slots, em, setup, counter, ind) -> str:
         codes = {}
-        for j, (kind, _) in enumerate(g.template.leaves):
-            leaf = [leaves[j][1] for _, leaves in g.members]
+        for j, (kind, _) in enumerate(u.template.leaves):
+            leaf = [leaves[j][1] for _, leaves in members]
             if kind == "t":
                 codes[f"L{j}"] = "t"
             elif kind == "k":
@@ -267,10 +380,10 @@ class VectorPlan:
                     setup.append(f"    {name} = _array([{', '.join(em.code_of(n) for n in leaf)}])")
                     codes[f"L{j}"] = name
             else:
-                slots = [self.slot[self.resolve(n)] for n in leaf]
-                codes[f"L{j}"] = self.gather(slots, setup, counter, "    ")
-        expr = Printer(codes, vector=True)(g.template.expr)
-        return f"{ind}_v[{g.slots.start}:{g.slots.stop}] = {expr}"
+                codes[f"L{j}"] = self.gather([self.slot[self.resolve(n)] for n in leaf], setup,
+                                             counter, "    ")
+        expr = Printer(codes, vector=True)(u.template.expr)
+        return f"{ind}_v[{slots.start}:{slots.stop}] = {expr}"
 
 
 class _VectorNames:
@@ -290,7 +403,7 @@ class _VectorNames:
         r = plan.resolve(name)
         if r in plan.const:
             code = self.em.code_of(r)
-        elif r in plan.slot and (r in plan.prog.states or r in plan.group_targets):
+        elif r in plan.slot and (r in plan.prog.states or r in plan.vector_targets):
             code = f"_v[{plan.slot[r]}]"
         elif r != name:
             code = self(r)

@@ -83,7 +83,7 @@ class Generator:
         knowns = params + discrete
         low = Lowering(self.causal, knowns)
         prog = low.run()
-        prog.steps = share_subexpressions(prog.steps, low.real, low.fresh)
+        prog.steps = share_subexpressions(prog.steps, low.syms, low.fresh)
         for item in prog.steps:
             if isinstance(item, NewtonSolve):
                 item.args = tuple(sorted(uses(item) - prog.constants))
@@ -93,7 +93,7 @@ class Generator:
         outputs = self.output_names()
         init = self.initial(outputs)
         self.rels = self.relations(knowns)
-        em = Emitter(prog, low.real, low.fresh)
+        em = Emitter(prog, low.syms, low.fresh)
         mode, rhs_body = self.rhs_body(em, rhs_items)
         source = self.source(em, params, rhs_body, jac_items, entries, has_jac, outputs, init)
         code, tag = marshal_code(source, f"<pshev {self.causal.name} {self.key[:12]}>")
@@ -103,11 +103,11 @@ class Generator:
     def jacobian(self, rhs_items):
         prog, low = self.prog, self.low
         try:
-            prop = Propagator(low.real, low.fresh)
+            prop = Propagator(low.syms, low.fresh)
             newton = {i.system: f"F{i.system}" for i in rhs_items if isinstance(i, NewtonSolve)}
             items, entries = jacobian_items(prog, rhs_items, prop, newton)
-            items = hoist_steps(prog, items, low.real, low.fresh)
-            items = share_subexpressions(items, low.real, low.fresh)
+            items = hoist_steps(prog, items, low.syms, low.fresh)
+            items = share_subexpressions(items, low.syms, low.fresh)
             _check_printable(items, entries)
             return items, entries, True
         except CodegenError:
@@ -137,9 +137,9 @@ class Generator:
     # initial equations -------------------------------------------------------------------
     def initial(self, outputs):
         """Residuals, direct fixes and state dependencies of the initial equations."""
-        prog, real = self.prog, self.low.real
+        prog, syms = self.prog, self.low.syms
         eqs = tuple(self.causal.initial_equations)
-        residuals = [real(e.residual) for e in eqs]
+        residuals = [syms(e.residual) for e in eqs]
         deps = self.state_dependencies()
         state_index = {s: i for i, s in enumerate(prog.states)}
         dependencies, direct, direct_values = [], [], []
@@ -200,7 +200,7 @@ class Generator:
             name = r.symbol.name
             if name not in index:
                 continue
-            g = self.low.real(r.expr.lhs - r.expr.rhs)
+            g = self.low.syms(r.expr.lhs - r.expr.rhs)
             out.append((name, r.expr.rel_op, g, index[name], self.event_time(g)))
         return out
 
@@ -263,7 +263,7 @@ class Generator:
         for item in prog.steps:
             if isinstance(item, NewtonSolve):
                 lines += em.newton_setup(item, ind)
-        starts = ", ".join(pr(self.low.real(s)) for s in self.state_starts())
+        starts = ", ".join(pr(self.low.syms(s)) for s in self.state_starts())
         lines += [f"{ind}def starts():", f"{ind}    return [{starts}]"]
         lines += rhs_body
         lines += self.outputs_function(em, outputs, ind)
@@ -299,7 +299,7 @@ class Generator:
                 lines.append(f"    if {code} is None: raise {default}")
             else:
                 try:
-                    text = pr(self.low.real(value))
+                    text = pr(self.low.syms(value))
                 except CodegenError as e:
                     raise CodegenError(f"the binding of parameter '{name}' uses something that "
                                        f"is not an earlier parameter ({e.message})") from None
@@ -332,7 +332,7 @@ class Generator:
         """
         if any(not isinstance(i, Step) for i in self.prog.steps):
             return [f"{ind}outputs_many = None"]
-        vec = Emitter(self.prog, self.low.real, self.low.fresh)
+        vec = Emitter(self.prog, self.low.syms, self.low.fresh)
         vec.names, vec.pr = em.names, Printer(em.names, vector=True)
         lines = [f"{ind}def outputs_many(t, X):"]
         if self.prog.states:

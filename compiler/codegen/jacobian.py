@@ -34,8 +34,8 @@ class Raw:
 class Propagator:
     """Accumulates derivative steps; `D` is the derivative table (see module docstring)."""
 
-    def __init__(self, real, fresh):
-        self.real = real
+    def __init__(self, syms, fresh):
+        self.syms = syms
         self.fresh = fresh
 
     def total(self, expr, D: dict) -> dict:
@@ -66,7 +66,7 @@ class Propagator:
             else:
                 name = self.fresh("d")
                 sink.append(Step(name, e))
-                row[seed] = self.real.symbol(name)
+                row[seed] = self.syms.symbol(name)
         return row
 
     def step(self, step: Step, D: dict, sink: list) -> None:
@@ -118,17 +118,17 @@ def _solve_columns(n, rows, seeds, matrix_code, items, propagator, names, D):
         lines.append(f"_{tag} = _solve({matrix_code(pr)}, _{tag}).tolist()")
         for i in range(n):
             for c in range(len(seeds)):
-                lines.append(f"{pr(propagator.real.symbol(outs[i][c]))} = _{tag}[{i}][{c}]")
+                lines.append(f"{pr(propagator.syms.symbol(outs[i][c]))} = _{tag}[{i}][{c}]")
         return lines
 
     items.append(Raw(make, tuple(x for r in outs for x in r)))
     for i, name in enumerate(names):
-        D[name] = {seed: propagator.real.symbol(outs[i][c]) for c, seed in enumerate(seeds)}
+        D[name] = {seed: propagator.syms.symbol(outs[i][c]) for c, seed in enumerate(seeds)}
 
 
 def _linear(item: LinearSolve, D, items, propagator):
     n = len(item.unknowns)
-    z = [propagator.real.symbol(u) for u in item.unknowns]
+    z = [propagator.syms.symbol(u) for u in item.unknowns]
     rows = []
     for i in range(n):
         acc = dict(propagator.total(item.rhs[i], D))
@@ -152,9 +152,9 @@ def _newton(item: NewtonSolve, D, items, propagator, fname):
         tag = propagator.fresh("Fz").lstrip("@")
 
         def make_fz(pr, tag=tag):
-            z = [pr(propagator.real.symbol(u)) for u in item.unknowns]
+            z = [pr(propagator.syms.symbol(u)) for u in item.unknowns]
             zarg = z[0] if n == 1 else "[" + ", ".join(z) + "]"
-            args = "".join(", " + pr(propagator.real.symbol(a)) for a in item.args)
+            args = "".join(", " + pr(propagator.syms.symbol(a)) for a in item.args)
             return [f"_{tag} = {fname}({zarg}{args})[1]"]
 
         items.append(Raw(make_fz))

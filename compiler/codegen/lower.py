@@ -107,7 +107,7 @@ def uses(item) -> set:
     return out - set(defines(item))
 
 
-class Realifier:
+class Symbols:
     """Symbols by name, and expressions over plain symbols.
 
     The DAE contract promises plain `sympy.Symbol`s; an expression holding symbols with
@@ -150,7 +150,7 @@ class Lowering:
 
     def __init__(self, causal, knowns: tuple):
         self.causal = causal
-        self.real = Realifier()
+        self.syms = Symbols()
         self.knowns = knowns
         self.systems: list[SystemInfo] = []
         self.temp = count()
@@ -168,14 +168,14 @@ class Lowering:
         derivs = tuple(d.name for d in c.derivatives)
         prog = Program(states, derivs, self.knowns, [], steps, (), self.systems)
         check_defined(prog)
-        hoist(prog, self.real, self.fresh)
+        hoist(prog, self.syms, self.fresh)
         return prog
 
     # blocks ------------------------------------------------------------------------------
     def block(self, k, block):
         kind = type(block).__name__
         if kind == "Assign":
-            return [Step(block.target.name, self.real(block.expr))]
+            return [Step(block.target.name, self.syms(block.expr))]
         if kind == "LinearSystem":
             return self.linear(k, block)
         if kind == "NonlinearSystem":
@@ -194,12 +194,12 @@ class Lowering:
         steps: list = []  # entries become steps of their own: shared by CSE, hoisted
 
         def place(e):
-            e = self.real(e)
+            e = self.syms(e)
             if e.is_Number or e.is_Symbol:
                 return e
             name = self.fresh("a")
             steps.append(Step(name, e))
-            return self.real.symbol(name)
+            return self.syms.symbol(name)
 
         matrix = tuple(tuple(place(a) for a in row) for row in block.matrix)
         rhs = tuple(place(b) for b in block.rhs)
@@ -218,7 +218,7 @@ class Lowering:
         if not det.is_Number:
             dname = self.fresh("det")
             steps.append(Step(dname, det, guard=sysno))
-            det = self.real.symbol(dname)
+            det = self.syms.symbol(dname)
         for i, name in enumerate(names):
             Ai = A.copy()
             Ai[:, i] = sympy.Matrix(b)
@@ -230,9 +230,9 @@ class Lowering:
         names = tuple(u.name for u in block.unknowns)
         label = block.name or f"nonlinear system {k} ({', '.join(names)})"
         sysno = self.system_info("nonlinear", block, label)
-        inner = [Step(a.target.name, self.real(a.expr)) for a in block.inner]
-        residuals = tuple(self.real(r) for r in block.residuals)
-        start = tuple(self.real(s if s is not None else 0) for s in block.start) or \
+        inner = [Step(a.target.name, self.syms(a.expr)) for a in block.inner]
+        residuals = tuple(self.syms(r) for r in block.residuals)
+        start = tuple(self.syms(s if s is not None else 0) for s in block.start) or \
             tuple(sympy.Integer(0) for _ in names)
         if len(start) != len(names):
             raise CodegenError(f"{label}: {len(start)} start values for {len(names)} unknowns")
@@ -240,7 +240,7 @@ class Lowering:
 
     def alias_steps(self, steps):
         """Aliases as steps, ordered so that each one follows what it uses."""
-        pending = [(s.name, self.real(e)) for s, e in self.causal.aliases]
+        pending = [(s.name, self.syms(e)) for s, e in self.causal.aliases]
         targets = {t for item in steps for t in defines(item)}
         alias_names = {n for n, _ in pending}
         out = []
@@ -270,13 +270,13 @@ def check_defined(prog: Program) -> None:
 
 
 # hoisting ----------------------------------------------------------------------------------
-def hoist(prog: Program, real: Realifier, fresh) -> None:
+def hoist(prog: Program, syms: Symbols, fresh) -> None:
     """Move knowns-only work into the bind prologue (recomputed per parameter set)."""
     prog.constants = set(prog.knowns)
-    prog.steps = hoist_steps(prog, prog.steps, real, fresh)
+    prog.steps = hoist_steps(prog, prog.steps, syms, fresh)
 
 
-def hoist_steps(prog: Program, steps: list, real: Realifier, fresh) -> list:
+def hoist_steps(prog: Program, steps: list, syms: Symbols, fresh) -> list:
     """Steps over knowns only go to `prog.bind_steps`; the rest keep their varying part."""
     const, memo, kept = prog.constants, prog.memo, []
     for item in steps:
@@ -287,13 +287,13 @@ def hoist_steps(prog: Program, steps: list, real: Realifier, fresh) -> list:
         if not isinstance(item, (Step, LinearSolve, NewtonSolve)):
             kept.append(item)  # raw code (Jacobian solves): left alone
             continue
-        _hoist_item(item, const, memo, prog.bind_steps, real, fresh)
+        _hoist_item(item, const, memo, prog.bind_steps, syms, fresh)
         kept.append(item)
     return kept
 
 
-def _hoist_item(item, const, memo, sink, real, fresh):
-    h = lambda e: hoist_expr(e, const, memo, sink, real, fresh)
+def _hoist_item(item, const, memo, sink, syms, fresh):
+    h = lambda e: hoist_expr(e, const, memo, sink, syms, fresh)
     if isinstance(item, Step):
         item.expr = h(item.expr)
     elif isinstance(item, LinearSolve):
@@ -305,9 +305,9 @@ def _hoist_item(item, const, memo, sink, real, fresh):
         item.residuals = tuple(h(r) for r in item.residuals)
 
 
-def hoist_expr(e, const, memo, sink, real, fresh):
+def hoist_expr(e, const, memo, sink, syms, fresh):
     """Replace maximal knowns-only, non-trivial subtrees of `e` by bind-time values."""
-    ctx = (const, memo, sink, real, fresh)
+    ctx = (const, memo, sink, syms, fresh)
     new, is_const = _hoist(e, ctx)
     return _lift(new, is_const, ctx)
 
@@ -345,12 +345,12 @@ def _hoist(e, ctx):
 def _lift(e, is_const: bool, ctx):
     """A knowns-only, non-atomic expression becomes a hoisted symbol."""
     if is_const and not e.is_Atom:
-        const, memo, sink, real, fresh = ctx
-        return _hoisted(e, memo, sink, real, fresh, const)
+        const, memo, sink, syms, fresh = ctx
+        return _hoisted(e, memo, sink, syms, fresh, const)
     return e
 
 
-def _hoisted(e, memo, sink, real, fresh, const):
+def _hoisted(e, memo, sink, syms, fresh, const):
     if e.is_Atom:
         return e
     sym = memo.get(e)
@@ -358,22 +358,22 @@ def _hoisted(e, memo, sink, real, fresh, const):
         name = fresh("h")
         sink.append(Step(name, e))
         const.add(name)
-        sym = memo[e] = real.symbol(name)
+        sym = memo[e] = syms.symbol(name)
     return sym
 
 
 # common subexpressions ---------------------------------------------------------------------
-def share_subexpressions(steps: list, real: Realifier, fresh) -> list:
+def share_subexpressions(steps: list, syms: Symbols, fresh) -> list:
     """Tree CSE per segment of plain steps (systems are segment boundaries)."""
     out, segment = [], []
     for item in steps:
         if isinstance(item, Step):
             segment.append(item)
             continue
-        out.extend(_cse_segment(segment, real, fresh))
+        out.extend(_cse_segment(segment, syms, fresh))
         segment = []
         out.append(item)
-    out.extend(_cse_segment(segment, real, fresh))
+    out.extend(_cse_segment(segment, syms, fresh))
     return out
 
 
@@ -385,11 +385,11 @@ def _tree_cse(exprs, symbols):
     return tree_cse(exprs, symbols, order="none")
 
 
-def _cse_segment(segment, real, fresh):
+def _cse_segment(segment, syms, fresh):
     if len(segment) < 2:
         return segment
     exprs = [s.expr for s in segment]
-    symbols = (real.symbol(fresh("c")) for _ in count())
+    symbols = (syms.symbol(fresh("c")) for _ in count())
     replacements, reduced = _tree_cse(exprs, symbols)
     replacements, reduced = _inline_negations(replacements, reduced)
     if not replacements:

@@ -112,23 +112,44 @@ class Initializer:
         return J
 
     def newton(self, x, rest, free) -> np.ndarray:
+        """Damped Newton; the finite-difference Jacobian is kept while it contracts well
+        (a linear system then costs one Jacobian), and refreshed when it does not."""
         free = list(free)
+        nominal = np.array([self.c.state_nominals[i] for i in free])
         r = self.residuals(x, rest)
+        J = lu = None
         for it in range(MAX_ITER):
             self.iterations = it + 1
             if not np.all(np.isfinite(r)):
                 self.fail(x, r, rest, "the residuals are not finite")
-            J = self.jacobian(x, rest, free, r)
-            self.check_regular(J, rest, free)
-            dz = np.linalg.solve(J, r)
+            if lu is None:
+                J = self.jacobian(x, rest, free, r)
+                lu = self.factor(J, rest, free)
+            dz = lu(r)
+            norm = float(np.max(np.abs(r)))
             x, r, step = self.damped_step(x, r, dz, rest, free)
-            z = x[free]
-            nominal = np.array([self.c.state_nominals[i] for i in free])
-            if np.all(np.abs(step) <= STEP_TOL * np.maximum(np.abs(z), nominal)):
+            if np.all(np.abs(step) <= STEP_TOL * np.maximum(np.abs(x[free]), nominal)):
                 return x
             if np.max(np.abs(r)) == 0.0:
                 return x
+            if not float(np.max(np.abs(r))) < 0.25 * norm:
+                lu = None  # slow contraction: a fresh Jacobian next time
         self.fail(x, r, rest, f"no convergence in {MAX_ITER} damped Newton iterations")
+
+    def factor(self, J, rest, free):
+        """A solver for J dz = r; a singular J is analysed (SVD) and reported."""
+        import scipy.linalg
+
+        if J.size == 0:
+            return lambda r: np.zeros(0)
+        try:
+            with np.errstate(all="ignore"):
+                lu = scipy.linalg.lu_factor(J, check_finite=True)
+        except (ValueError, np.linalg.LinAlgError):
+            lu = None
+        if lu is None or np.min(np.abs(np.diag(lu[0]))) <= SINGULAR * np.max(np.abs(J)):
+            self.check_regular(J, rest, free)
+        return lambda r: scipy.linalg.lu_solve(lu, r)
 
     def damped_step(self, x, r, dz, rest, free):
         norm = float(np.max(np.abs(r)))
@@ -169,22 +190,45 @@ class Initializer:
 
 
 def _max_matching(rows, adj) -> dict:
-    """Maximum bipartite matching row -> column (Kuhn's augmenting paths)."""
+    """Maximum bipartite matching row -> column: greedy, then augmenting paths (iterative)."""
     owner: dict = {}  # column -> row
-
-    def augment(row, seen) -> bool:
+    match: dict = {}  # row -> column
+    for row in rows:
         for col in adj[row]:
+            if col not in owner:
+                owner[col], match[row] = row, col
+                break
+    for row in rows:
+        if row not in match:
+            _augment(row, adj, owner, match)
+    return match
+
+
+def _augment(root, adj, owner, match) -> bool:
+    """Find an augmenting path from an unmatched row by depth-first search (no recursion)."""
+    seen = set()
+    stack = [(root, iter(adj[root]))]
+    parent = {}  # column -> row that reached it
+    while stack:
+        row, cols = stack[-1]
+        for col in cols:
             if col in seen:
                 continue
             seen.add(col)
-            if col not in owner or augment(owner[col], seen):
-                owner[col] = row
-                return True
-        return False
-
-    for row in rows:
-        augment(row, set())
-    return {row: col for col, row in owner.items()}
+            parent[col] = row
+            if col not in owner:  # free column: flip the path back to the root
+                while True:
+                    r = parent[col]
+                    previous = match.get(r)
+                    owner[col], match[r] = r, col
+                    if r == root:
+                        return True
+                    col = previous
+            stack.append((owner[col], iter(adj[owner[col]])))
+            break
+        else:
+            stack.pop()
+    return False
 
 
 def initialize(compiled, fns, t0: float) -> tuple[np.ndarray, dict]:
