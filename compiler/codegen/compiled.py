@@ -50,6 +50,7 @@ class CompiledModel:
     discrete_starts: tuple = ()
     has_events: bool = False  # relations, samples, when-clauses or discrete equations
     event_features: tuple = ()  # hybrid features the runtime cannot execute yet
+    event_layout: object = None  # compiler.codegen.events.EventLayout: discrete/when/sample code
     relation_names: tuple = ()  # relation symbols (their values sit in the knowns vector)
     relation_ops: tuple = ()  # '<' '<=' '>' '>=': relation k holds when crossings()[k] op 0
     relation_slots: tuple = ()  # index of each relation value in the knowns vector

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import sympy
 
+from compiler.codegen import events
 from compiler.codegen.cache import VERSION
 from compiler.codegen.differentiate import differentiate
 from compiler.codegen.compiled import CompiledModel, marshal_code
@@ -80,6 +81,8 @@ class Generator:
     def run(self) -> CompiledModel:
         params = self.parameter_names()
         discrete = self.discrete_knowns(params)
+        self.hybrid = events.is_hybrid(self.dae)
+        bound, discrete = discrete, events.hybrid_names(self.dae, discrete)
         knowns = params + discrete
         low = Lowering(self.causal, knowns)
         prog = low.run()
@@ -93,6 +96,7 @@ class Generator:
         outputs = self.output_names()
         init = self.initial(outputs)
         self.rels = self.relations(knowns)
+        self.event_code = events.EventCode(self, knowns, len(params), bound)
         em = Emitter(prog, low.syms, low.fresh)
         mode, rhs_body = self.rhs_body(em, rhs_items)
         source = self.source(em, params, rhs_body, jac_items, entries, has_jac, outputs, init)
@@ -271,10 +275,13 @@ class Generator:
         lines += self.jac_function(em, jac_items, entries, has_jac, ind)
         lines += self.init_functions(em, outputs, init, ind)
         lines += self.relation_functions(em, ind)
+        event_lines, event_names = self.event_code.functions(em, ind)
+        lines += event_lines
         lines.append(f"{ind}return {{'starts': starts, 'rhs': rhs, 'outputs': outputs, "
+                     + "".join(f"'{n}': {n}, " for n in event_names) +
                      f"'jac': jac, 'init_direct': init_direct, "
                      f"'init_residuals': init_residuals, 'crossings': crossings, "
-                     f"'outputs_many': outputs_many, "
+                     f"'outputs_many': outputs_many, 'init_residuals_many': init_residuals_many, "
                      f"'time_events': time_events}}")
         return "\n".join(lines) + "\n"
 
@@ -380,7 +387,15 @@ class Generator:
         res = ", ".join(pr(r) for r in init["residuals"])
         lines += [f"{ind}def init_residuals(t, x):", f"{ind}    o = outputs(t, x)",
                   f"{ind}    return [{res}]"]
-        return lines
+        try:  # the same over many state vectors at once (finite-difference Jacobians)
+            many = ", ".join(Printer(lookup, vector=True)(r) for r in init["residuals"])
+        except (CodegenError, Unsupported):
+            many = None
+        if many is None:
+            return lines + [f"{ind}init_residuals_many = None"]
+        return lines + [f"{ind}def init_residuals_many(t, X):",
+                        f"{ind}    if outputs_many is None: return None",
+                        f"{ind}    o = outputs_many(t, X)", f"{ind}    return [{many}]"]
 
     def compiled(self, source, mode, params, discrete, outputs, init, entries, has_jac, code,
                  tag) -> CompiledModel:
@@ -403,7 +418,8 @@ class Generator:
             discrete_starts=tuple(self.discrete_start(n) for n in discrete),
             has_events=bool(self.rels or dae.samples or dae.when_clauses
                             or dae.discrete_equations),
-            event_features=self.event_features(discrete),
+            event_features=() if self.hybrid else self.event_features(discrete),
+            event_layout=self.event_code.layout() if self.hybrid else None,
             relation_names=tuple(r[0] for r in self.rels),
             relation_ops=tuple(r[1] for r in self.rels),
             relation_slots=tuple(r[3] for r in self.rels),

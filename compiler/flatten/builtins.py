@@ -40,3 +40,56 @@ def apply_math(name: str, args: list, span):
     if any(isinstance(a, np.ndarray) for a in args):
         return np.vectorize(f, otypes=[object])(*args)
     return f(*args)
+
+
+# ---------------------------------------------------------------------- table interpolation
+def interpolate(xs, ys, xi, span):
+    """`interpolate(x, y, xi)`: 1-D linear table interpolation (friction curves, maps).
+
+    As Modelica.Math.Vectors.interpolate(x, y, xi) (without its iLast argument): `x` strictly
+    increasing, `y` of the same length; between the points linear, outside the first or last
+    segment linear extrapolation; a table of one point is constant. `interpolate(table, xi)`
+    takes a two-column matrix [x, y] (as `mu_pos`). The result is a sympy Piecewise whose
+    segment tests are plain relations: like relations inside a function they generate no
+    events (the curve is continuous), and the code generator differentiates and prints it
+    as any other if-expression.
+    """
+    xs, ys = _table_column(xs, span), _table_column(ys, span)
+    if len(xs) != len(ys) or not len(xs):
+        raise TypeMismatchError(f"'interpolate' needs x and y of the same, non-zero length "
+                                f"(got {len(xs)} and {len(ys)})", span)
+    if isinstance(xi, (str, np.ndarray)):
+        raise TypeMismatchError("'interpolate' needs a scalar number as its last argument", span)
+    _check_increasing(xs, span)
+    if len(xs) == 1:
+        return ys[0]
+    pieces = []
+    for k in range(len(xs) - 1):
+        x0, x1, y0, y1 = xs[k], xs[k + 1], ys[k], ys[k + 1]
+        line = y0 + (y1 - y0) * (xi - x0) / (x1 - x0)
+        last = k == len(xs) - 2
+        pieces.append((line, sympy.true if last else sympy.Lt(xi, x1)))
+    return sympy.Piecewise(*pieces)
+
+
+def table_interpolate(table, xi, span):
+    """`interpolate(table, xi)` with table = [x1, y1; x2, y2; ...]."""
+    if not isinstance(table, np.ndarray) or table.ndim != 2 or table.shape[1] != 2:
+        raise TypeMismatchError("'interpolate(table, xi)' needs a matrix with two columns "
+                                "[x, y]", span)
+    return interpolate(table[:, 0], table[:, 1], xi, span)
+
+
+def _table_column(v, span):
+    if not isinstance(v, np.ndarray) or v.ndim != 1:
+        raise TypeMismatchError("'interpolate' needs vectors x and y (or a two-column table)",
+                                span)
+    return list(v)
+
+
+def _check_increasing(xs, span):
+    for a, b in zip(xs, xs[1:]):
+        d = sympy.sympify(b - a)
+        if d.is_number and not d > 0:
+            raise TypeMismatchError("'interpolate' needs strictly increasing x values "
+                                    f"(found {a} followed by {b})", span)

@@ -331,6 +331,15 @@ class Evaluator:
     def _call_integer(self, e, env):
         return sympy.floor(self.ev(e.args[0], env))
 
+    def _call_interpolate(self, e, env):  # 1-D table interpolation, see builtins.interpolate
+        args = [self.ev(a, env) for a in e.args]
+        if len(args) == 2:
+            return bi.table_interpolate(*args, e.span)
+        if len(args) != 3:
+            raise TypeMismatchError("'interpolate' takes (x, y, xi) or (table, xi), "
+                                    f"{len(args)} arguments given", e.span)
+        return bi.interpolate(*args, e.span)
+
 
 # ---------------------------------------------------------------------- helpers
 def _arity(e: ast.Call, n: int) -> None:

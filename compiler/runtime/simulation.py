@@ -44,12 +44,13 @@ MIN_VECTOR_OUTPUTS = 8  # fewer buffered output points are evaluated one by one
 
 
 def simulate(compiled, start=None, stop=None, interval=None, tolerance=None, method=None,
-             params=None, progress=None) -> Result:
+             params=None, progress=None, event_points=False) -> Result:
     """Simulate a CompiledModel; arguments left None come from its experiment annotation.
 
     interval defaults to (stop - start)/500, tolerance to 1e-6 (relative; absolute tolerance
     is tolerance times each state's nominal value). `params` maps parameter names to values.
     `progress`: None (a bar on a terminal stderr for runs over ~1 s), False, or True.
+    `event_points`: also record each event as two rows at its time (before and after).
     """
     wall = {}
     t_all = _time.perf_counter()
@@ -59,23 +60,36 @@ def simulate(compiled, start=None, stop=None, interval=None, tolerance=None, met
                          "the runtime does not execute these hybrid features yet")
     t = _time.perf_counter()
     knowns = _knowns(compiled, params)
-    events = Events(compiled, knowns)
+    hybrid = compiled.event_layout is not None
+    if hybrid:  # discrete variables, when-clauses, samples: compiler/runtime/hybrid.py
+        from compiler.runtime.hybrid import Hybrid, HybridIntegration
+        events = Hybrid(compiled, knowns)
+        events.record_events = bool(event_points)
+    else:
+        events = Events(compiled, knowns)
     wall["parameters"] = _time.perf_counter() - t
     t = _time.perf_counter()
-    x0, init_stats = initial_state(compiled, events, opts["start"])
+    if hybrid:
+        x0, init_stats = events.initial(compiled, opts["start"])
+    else:
+        x0, init_stats = initial_state(compiled, events, opts["start"])
     wall["initialization"] = _time.perf_counter() - t
     times = output_times(opts["start"], opts["stop"], opts["interval"])
     stats = Stats(method=opts["method"], output_points=len(times), **init_stats)
-    integration = Integration(compiled, events, opts, stats, progress)
+    integration = (HybridIntegration if hybrid else Integration)(compiled, events, opts, stats,
+                                                                 progress)
     t = _time.perf_counter()
     values = integration.run(x0, times)
+    if hybrid:
+        times, values = integration.rows(times, values)
     wall["integration"] = _time.perf_counter() - t - integration.output_wall
     wall["output"] = integration.output_wall
     wall["total"] = _time.perf_counter() - t_all
     stats.wall = wall
     stats.state_events, stats.time_events = events.state_events, events.time_events
     parameters = dict(zip(compiled.parameter_names, knowns))
-    return Result(times, compiled.output_names, values, stats, parameters)
+    names = events.output_names if hybrid else compiled.output_names
+    return Result(times, names, values, stats, parameters)
 
 
 def initial_state(compiled, events: Events, t0: float):
@@ -158,7 +172,8 @@ class Integration:
         self.output_wall = 0.0
 
     def run(self, x0, times) -> np.ndarray:
-        values = np.empty((len(times), len(self.c.output_names)))
+        values = np.empty((len(times), len(getattr(self.events, "output_names",
+                                                   self.c.output_names))))
         self.buffer = []
         self.output(times[:1], np.asarray(x0, dtype=float)[None, :], values, 0)
         try:
@@ -255,12 +270,14 @@ class Integration:
         self.stats.jac_calls += int(solver.njev)
         self.stats.lu_decompositions += int(solver.nlu)
 
-    def solver(self, t0, x0, t_bound):
+    def solver(self, t0, x0, t_bound, first_step=None):
         import scipy.integrate
 
         method = self.opts["method"]
         tol = self.opts["tolerance"]
         kwargs = dict(rtol=tol, atol=tol * np.asarray(self.c.state_nominals))
+        if first_step:
+            kwargs["first_step"] = first_step
         if method in STIFF and self.c.has_jacobian:
             kwargs["jac"] = self.jacobian(method, t0, x0)
         cls = getattr(scipy.integrate, method)
