@@ -249,6 +249,29 @@ def test_steady_state_initial_equation_gives_the_analytic_start():
     np.testing.assert_allclose(r["x"], ref.y[0], atol=1e-7)
 
 
+def relative_chain(n=12):
+    """States are relative angles r_i; absolute angles phi_i = r_1 + ... + r_i are computed
+    (as the structure pass does when it selects relative states); phi_i = i/10 is fixed."""
+    blocks, initial, states = [], [], []
+    for i in range(1, n + 1):
+        r, phi = S(f"r{i}"), S(f"phi{i}")
+        blocks.append(Assign(phi, r + S(f"phi{i - 1}") if i > 1 else r))
+        blocks.append(Assign(D(f"r{i}"), -r))
+        initial.append(eq(phi - sympy.Rational(i, 10), f"phi{i} = {i / 10}"))
+        states.append(f"r{i}")
+    return build(f"Relative{n}", states, blocks, algebraics=[f"phi{i}" for i in range(1, n + 1)],
+                 initial=initial)
+
+
+@pytest.mark.parametrize("mode", ["scalar", "vector"])
+def test_initial_equations_on_computed_variables_are_solved_block_by_block(mode):
+    """Block-triangular initial system (each phi_i adds one state): r_i(0) = 0.1, then decay."""
+    r = run(relative_chain(), mode=mode, stop=1.0, method="DOP853", tolerance=1e-10)
+    for i in range(1, 13):
+        np.testing.assert_allclose(r[f"r{i}"], 0.1 * np.exp(-r.time), atol=1e-9)
+        assert r[f"phi{i}"][0] == pytest.approx(i / 10, abs=1e-12)
+
+
 def test_nonlinear_initial_equation_is_solved_by_newton():
     x = S("x")
     model = build("Root2", ["x"], [Assign(D("x"), x ** 2 - 2)],

@@ -20,7 +20,18 @@ import sympy
 from compiler.codegen.differentiate import differentiate
 from compiler.codegen.lower import LinearSolve, NewtonSolve, Step, names_in
 
-ONE = sympy.Integer(1)
+ONE = 1
+
+
+def _number(e):
+    """e as a Python number if it is a (sympy) number, else None."""
+    if isinstance(e, (int, float)):
+        return e
+    if e.is_Integer:
+        return int(e)
+    if e.is_Number:
+        return float(e)
+    return None
 
 
 @dataclass
@@ -39,29 +50,43 @@ class Propagator:
         self.fresh = fresh
 
     def total(self, expr, D: dict) -> dict:
-        """d(expr)/d(seed) for every seed that expr depends on, as sympy expressions."""
-        terms: dict = {}
-        for u in names_in(expr):
+        """d(expr)/d(seed) for every seed that expr depends on.
+
+        Entries are Python numbers where both factors are numbers (fast, and cancellations
+        such as d(phi_i - phi_(i-1)) through long sums cost no sympy work), else sympy.
+        """
+        num: dict = {}
+        sym: dict = {}
+        for u in sorted(names_in(expr)):
             du = D.get(u)
             if not du:
                 continue
             pu = differentiate(expr, u)
             if pu == 0:
                 continue
+            pnum = _number(pu)
             for seed, d in du.items():
-                terms.setdefault(seed, []).append(pu if d == 1 else pu * d)
+                dnum = _number(d)
+                if pnum is not None and dnum is not None:
+                    num[seed] = num.get(seed, 0) + pnum * dnum
+                else:
+                    sym.setdefault(seed, []).append(pu if dnum == 1 else pu * d)
         out = {}
-        for seed, ts in terms.items():
-            e = sympy.Add(*ts)
-            if e != 0:
-                out[seed] = e
+        for seed in [*num, *(s for s in sym if s not in num)]:
+            terms, n = sym.get(seed), num.get(seed, 0)
+            if terms:
+                e = sympy.Add(*terms, n) if n else sympy.Add(*terms)
+                if e != 0:
+                    out[seed] = e
+            elif n != 0:
+                out[seed] = n
         return out
 
     def named(self, derivs: dict, sink: list) -> dict:
         """Give each non-trivial derivative expression a temp step; return the table row."""
         row = {}
         for seed, e in derivs.items():
-            if e.is_Number or e.is_Symbol:
+            if isinstance(e, (int, float)) or e.is_Number or e.is_Symbol:
                 row[seed] = e
             else:
                 name = self.fresh("d")
@@ -100,7 +125,7 @@ def jacobian_items(prog, forward: list, propagator: Propagator, newton_jac: dict
     for i, d in enumerate(prog.derivatives):
         for seed, e in D.get(d, {}).items():
             entries.append((i, col[seed], e))
-    return items, entries
+    return items, sorted(entries, key=lambda entry: entry[:2])
 
 
 def _solve_columns(n, rows, seeds, matrix_code, items, propagator, names, D):

@@ -11,6 +11,7 @@ own helper symbols, such as relation symbols, start with '$').
 """
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass, field
 from itertools import count
 
@@ -77,10 +78,22 @@ class Program:
     memo: dict = field(default_factory=dict)  # hoisted expression -> its bind-time symbol
 
 
-def names_in(expr) -> set:
+def names_in(expr) -> frozenset:
+    """Names of the free symbols of an expression (memoised: sympy recomputes them)."""
     if isinstance(expr, (int, float)):
-        return set()
-    return {s.name for s in expr.free_symbols}
+        return frozenset()
+    try:
+        return _NAMES[expr]
+    except KeyError:
+        out = _NAMES[expr] = frozenset(s.name for s in expr.free_symbols)
+        if len(_NAMES) > 200_000:
+            _NAMES.clear()
+        return out
+    except TypeError:  # unhashable
+        return frozenset(s.name for s in expr.free_symbols)
+
+
+_NAMES: dict = {}
 
 
 def defines(item) -> tuple:
@@ -108,11 +121,10 @@ def uses(item) -> set:
 
 
 class Symbols:
-    """Symbols by name, and expressions over plain symbols.
+    """Symbols by name (memoised) and sympification of plain numbers.
 
-    The DAE contract promises plain `sympy.Symbol`s; an expression holding symbols with
-    assumptions is rebuilt over the plain ones so that everything compares by name alike.
-    Derivatives are taken by name (differentiate.py), with the rules for real variables.
+    Everything downstream compares symbols by *name* (names_in, the printer, differentiate.py),
+    so a symbol carrying assumptions behaves like the plain one the DAE contract promises.
     """
 
     def __init__(self):
@@ -125,12 +137,7 @@ class Symbols:
         return s
 
     def __call__(self, expr):
-        if isinstance(expr, (bool, int, float)):
-            return sympy.sympify(expr)
-        expr = sympy.sympify(expr)
-        odd = {s: self.symbol(s.name) for s in expr.free_symbols
-               if s is not self.symbol(s.name)}
-        return expr.xreplace(odd) if odd else expr
+        return expr if isinstance(expr, sympy.Basic) else sympy.sympify(expr)
 
 
 def _equation_texts(equations) -> tuple:
@@ -239,19 +246,26 @@ class Lowering:
         return NewtonSolve(names, residuals, inner, start, sysno)
 
     def alias_steps(self, steps):
-        """Aliases as steps, ordered so that each one follows what it uses."""
-        pending = [(s.name, self.syms(e)) for s, e in self.causal.aliases]
-        targets = {t for item in steps for t in defines(item)}
-        alias_names = {n for n, _ in pending}
+        """Aliases as steps, ordered so that each one follows what it uses (Kahn)."""
+        pending = {s.name: self.syms(e) for s, e in self.causal.aliases}
+        waiting, users = {}, {}
+        for n, e in pending.items():
+            deps = [m for m in names_in(e) if m in pending and m != n]
+            waiting[n] = len(deps)
+            for m in deps:
+                users.setdefault(m, []).append(n)
+        ready = deque(n for n in pending if waiting[n] == 0)  # keeps the given order
         out = []
-        while pending:
-            ready = [(n, e) for n, e in pending if not (names_in(e) & alias_names - targets)]
-            if not ready:
-                raise CodegenError("cyclic aliases: " + ", ".join(n for n, _ in pending))
-            for n, e in ready:
-                out.append(Step(n, e))
-                targets.add(n)
-            pending = [p for p in pending if p not in ready]
+        while ready:
+            n = ready.popleft()
+            out.append(Step(n, pending[n]))
+            for m in users.get(n, ()):
+                waiting[m] -= 1
+                if waiting[m] == 0:
+                    ready.append(m)
+        if len(out) != len(pending):
+            cyclic = sorted(n for n in pending if waiting[n] > 0)
+            raise CodegenError("cyclic aliases: " + ", ".join(cyclic))
         return out
 
 
@@ -364,7 +378,7 @@ def _hoisted(e, memo, sink, syms, fresh, const):
 
 # common subexpressions ---------------------------------------------------------------------
 def share_subexpressions(steps: list, syms: Symbols, fresh) -> list:
-    """Tree CSE per segment of plain steps (systems are segment boundaries)."""
+    """CSE per segment of plain steps (systems are segment boundaries)."""
     out, segment = [], []
     for item in steps:
         if isinstance(item, Step):
@@ -377,12 +391,56 @@ def share_subexpressions(steps: list, syms: Symbols, fresh) -> list:
     return out
 
 
+def _cheap(e) -> bool:
+    """Not worth a temporary: an atom, or a number times an atom (e.g. -x, 2*x)."""
+    return e.is_Atom or (e.is_Mul and len(e.args) == 2 and e.args[0].is_Number
+                         and e.args[1].is_Atom)
+
+
 def _tree_cse(exprs, symbols):
-    try:
-        from sympy.simplify.cse_main import tree_cse
-    except ImportError:  # pragma: no cover - older/newer sympy layouts
-        return sympy.cse(exprs, symbols=symbols, order="none")
-    return tree_cse(exprs, symbols, order="none")
+    """Common subtrees by hash-consing: (replacements, reduced expressions).
+
+    Like sympy's tree_cse (a subtree seen twice gets a temporary), but one linear pass over
+    hashed subtrees: sympy's version was the slowest codegen step on large models.
+    """
+    counts: dict = {}
+
+    def count(e):
+        if _cheap(e):
+            return
+        if not isinstance(e, sympy.Expr):  # conditions, (expr, cond) pairs: look inside only
+            for a in e.args:
+                count(a)
+            return
+        n = counts.get(e, 0)
+        counts[e] = n + 1
+        if n == 0:
+            for a in e.args:
+                count(a)
+
+    for e in exprs:
+        count(e)
+    repeated = {e for e, n in counts.items() if n > 1}
+    if not repeated:
+        return [], list(exprs)
+    replacements, memo = [], {}
+
+    def rebuild(e):
+        if e.is_Atom:
+            return e
+        done = memo.get(e)
+        if done is not None:
+            return done
+        args = tuple(rebuild(a) for a in e.args)
+        new = e if all(x is y for x, y in zip(args, e.args)) else e.func(*args)
+        if e in repeated:
+            sym = next(symbols)
+            replacements.append((sym, new))
+            new = sym
+        memo[e] = new
+        return new
+
+    return replacements, [rebuild(e) for e in exprs]
 
 
 def _cse_segment(segment, syms, fresh):
@@ -391,7 +449,6 @@ def _cse_segment(segment, syms, fresh):
     exprs = [s.expr for s in segment]
     symbols = (syms.symbol(fresh("c")) for _ in count())
     replacements, reduced = _tree_cse(exprs, symbols)
-    replacements, reduced = _inline_negations(replacements, reduced)
     if not replacements:
         return segment
     pending = {sym.name: Step(sym.name, e) for sym, e in replacements}
@@ -413,16 +470,6 @@ def _cse_segment(segment, syms, fresh):
             place(dep)
         out.append(Step(step.target, expr, step.guard))
     return out
-
-
-def _inline_negations(replacements, reduced):
-    """Shared `-x` is no saving: put such replacements back where they are used."""
-    cheap = {sym: e for sym, e in replacements
-             if e.is_Mul and len(e.args) == 2 and e.args[0] == -1 and e.args[1].is_Atom}
-    if not cheap:
-        return replacements, reduced
-    kept = [(sym, e.xreplace(cheap)) for sym, e in replacements if sym not in cheap]
-    return kept, [e.xreplace(cheap) for e in reduced]
 
 
 def needed(steps: list, roots) -> list:

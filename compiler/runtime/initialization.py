@@ -18,6 +18,8 @@ from pshev_dsl.diagnostics import InitializationError, Span
 MAX_ITER = 50
 STEP_TOL = 1e-11  # relative Newton step that counts as converged
 SINGULAR = 1e-12  # ratio of extreme singular values below which the system is singular
+MIN_VECTOR_COLUMNS = 8  # from this many free states the Jacobian is built with numpy at once
+VECTOR_BUDGET = 2_000_000  # output values per vectorised evaluation (bounds the memory)
 
 
 class Initializer:
@@ -90,6 +92,7 @@ class Initializer:
                 f"equation{'s' * (len(extra) > 1)} too many: "
                 + "; ".join(f"'{self.eq(k)}'" for k in extra),
                 self.span(extra[0]), (what,))
+        self.blocks = _block_triangular(rest, adj, match)
 
     # Newton ------------------------------------------------------------------------------
     def residuals(self, x, rest) -> np.ndarray:
@@ -103,13 +106,36 @@ class Initializer:
         return np.array([r[k] for k in rest], dtype=float)
 
     def jacobian(self, x, rest, free, r0) -> np.ndarray:
+        """Forward differences, one column per free state; with numpy over many state
+        vectors at once where the generated code allows (init_residuals_many)."""
+        h = np.array([1e-7 * max(abs(x[i]), self.c.state_nominals[i]) for i in free])
+        many = self.fns.get("init_residuals_many")
+        if many is not None and len(free) >= MIN_VECTOR_COLUMNS:
+            J = self.jacobian_many(many, x, rest, free, r0, h)
+            if J is not None:
+                return J
         J = np.empty((len(rest), len(free)))
         for col, i in enumerate(free):
-            h = 1e-7 * max(abs(x[i]), self.c.state_nominals[i])
             xp = x.copy()
-            xp[i] += h
-            J[:, col] = (self.residuals(xp, rest) - r0) / h
+            xp[i] += h[col]
+            J[:, col] = (self.residuals(xp, rest) - r0) / h[col]
         return J
+
+    def jacobian_many(self, many, x, rest, free, r0, h):
+        width = max(1, VECTOR_BUDGET // max(1, len(self.c.output_names)))
+        J = np.empty((len(rest), len(free)))
+        for a in range(0, len(free), width):
+            cols = np.arange(a, min(a + width, len(free)))
+            X = np.repeat(x[None, :], len(cols), axis=0)
+            X[np.arange(len(cols)), np.asarray(free)[cols]] += h[cols]
+            with np.errstate(all="ignore"):
+                out = many(np.full(len(cols), self.t0), X)
+            if out is None:
+                return None
+            self.residual_calls += 1
+            R = np.array([np.broadcast_to(out[k], (len(cols),)) for k in rest], dtype=float)
+            J[:, cols] = (R - r0[:, None]) / h[cols]
+        return J if np.all(np.isfinite(J)) else None
 
     def newton(self, x, rest, free) -> np.ndarray:
         """Damped Newton; the finite-difference Jacobian is kept while it contracts well
@@ -137,19 +163,43 @@ class Initializer:
         self.fail(x, r, rest, f"no convergence in {MAX_ITER} damped Newton iterations")
 
     def factor(self, J, rest, free):
-        """A solver for J dz = r; a singular J is analysed (SVD) and reported."""
+        """A solver for J dz = r by blocks in block-lower-triangular order (the structure of
+        the initial equations); a singular block is analysed (SVD) and reported."""
         import scipy.linalg
 
         if J.size == 0:
             return lambda r: np.zeros(0)
-        try:
+        row_at = {k: i for i, k in enumerate(rest)}
+        col_at = {c: j for j, c in enumerate(free)}
+        rows = [row_at[k] for b_rows, _ in self.blocks for k in b_rows]
+        cols = [col_at[c] for _, b_cols in self.blocks for c in b_cols]
+        P = J[np.ix_(rows, cols)]
+        bounds, factors, a = [], [], 0
+        for b_rows, _ in self.blocks:
+            b = a + len(b_rows)
+            block = P[a:b, a:b]
             with np.errstate(all="ignore"):
-                lu = scipy.linalg.lu_factor(J, check_finite=True)
-        except (ValueError, np.linalg.LinAlgError):
-            lu = None
-        if lu is None or np.min(np.abs(np.diag(lu[0]))) <= SINGULAR * np.max(np.abs(J)):
-            self.check_regular(J, rest, free)
-        return lambda r: scipy.linalg.lu_solve(lu, r)
+                lu = scipy.linalg.lu_factor(block, check_finite=False) if b - a > 1 else None
+            pivots = np.abs(np.diag(lu[0])) if lu is not None else np.abs(block[0])
+            if not np.all(np.isfinite(pivots)) or \
+                    np.min(pivots) <= SINGULAR * max(np.max(np.abs(block)), 1e-300):
+                self.check_regular(block, [rest[rows[i]] for i in range(a, b)],
+                                   [free[cols[j]] for j in range(a, b)])
+            bounds.append((a, b))
+            factors.append(lu if lu is not None else float(block[0, 0]))
+            a = b
+
+        def solve(r):
+            rp = r[rows]
+            zp = np.empty(len(cols))
+            for (a, b), f in zip(bounds, factors):
+                rhs = rp[a:b] - P[a:b, :a] @ zp[:a] if a else rp[a:b]
+                zp[a:b] = rhs / f if isinstance(f, float) else scipy.linalg.lu_solve(f, rhs)
+            dz = np.empty(len(cols))
+            dz[cols] = zp
+            return dz
+
+        return solve
 
     def damped_step(self, x, r, dz, rest, free):
         norm = float(np.max(np.abs(r)))
@@ -202,6 +252,50 @@ def _max_matching(rows, adj) -> dict:
         if row not in match:
             _augment(row, adj, owner, match)
     return match
+
+
+def _block_triangular(rows, adj, match) -> list:
+    """Blocks [(rows, columns)] of the matched system in solving order (Tarjan's strongly
+    connected components, iteratively): a block needs only the columns of earlier blocks."""
+    owner = {c: r for r, c in match.items()}
+    succ = {r: [owner[c] for c in adj[r] if c in owner and owner[c] != r] for r in rows}
+    index, low, on_stack, stack, blocks = {}, {}, set(), [], []
+    counter = 0
+    for root in rows:
+        if root in index:
+            continue
+        work = [(root, iter(succ[root]))]
+        index[root] = low[root] = counter
+        counter += 1
+        stack.append(root)
+        on_stack.add(root)
+        while work:
+            node, it = work[-1]
+            for nxt in it:
+                if nxt not in index:
+                    index[nxt] = low[nxt] = counter
+                    counter += 1
+                    stack.append(nxt)
+                    on_stack.add(nxt)
+                    work.append((nxt, iter(succ[nxt])))
+                    break
+                if nxt in on_stack:
+                    low[node] = min(low[node], index[nxt])
+            else:
+                work.pop()
+                if work:
+                    parent = work[-1][0]
+                    low[parent] = min(low[parent], low[node])
+                if low[node] == index[node]:
+                    comp = []
+                    while True:
+                        r = stack.pop()
+                        on_stack.discard(r)
+                        comp.append(r)
+                        if r == node:
+                            break
+                    blocks.append((comp, [match[r] for r in comp]))
+    return blocks
 
 
 def _augment(root, adj, owner, match) -> bool:

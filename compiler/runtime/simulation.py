@@ -172,8 +172,9 @@ class Integration:
         self.output_wall = 0.0
 
     def run(self, x0, times) -> np.ndarray:
+        # column-major: each variable's trajectory is contiguous (fast to fill and to read)
         values = np.empty((len(times), len(getattr(self.events, "output_names",
-                                                   self.c.output_names))))
+                                                   self.c.output_names))), order="F")
         self.buffer = []
         self.output(times[:1], np.asarray(x0, dtype=float)[None, :], values, 0)
         try:
