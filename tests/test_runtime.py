@@ -332,6 +332,9 @@ def test_result_access_and_stats():
     r = run(mass_spring(stop=2.0), method="RK45")
     assert r.names[0] == "x" and "F" in r and "nope" not in r
     assert r["time"] is r.time
+    # aliases share one stored column: a = der(v), der(x) = v
+    assert r.values.shape[1] == len(r.names) - 2
+    assert np.shares_memory(r["a"], r["der(v)"]) and np.array_equal(r["der(x)"], r["v"])
     with pytest.raises(KeyError):
         r["nope"]
     s = r.stats

@@ -14,7 +14,7 @@ import pickle
 import tempfile
 from pathlib import Path
 
-VERSION = "codegen-5"  # bump whenever the generated code or CompiledModel changes
+VERSION = "codegen-6"  # bump whenever the generated code or CompiledModel changes
 
 
 def cache_dir() -> Path:

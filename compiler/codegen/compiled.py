@@ -9,7 +9,8 @@ cache imports neither sympy, lark nor networkx. The generated module (see
     bind(knowns) -> dict of closures   # knowns = parameters + discrete_starts
         "starts"()            -> list  state start values (guesses for initialization)
         "rhs"(t, x)           -> ndarray  state derivatives (x: float64 ndarray)
-        "outputs"(t, x)       -> list  values of `output_names`
+        "outputs"(t, x)       -> list  distinct values; output_names[i] is at output_columns[i]
+                                       (aliases of one variable share a value)
         "outputs_many"(t, X)  -> list  the same over arrays of points (t: (m,), X: (m, n));
                                        None when the model has system solves
         "jac"(t, x)           -> list  d(derivatives)/d(states) at (jac_rows, jac_cols)
@@ -56,6 +57,7 @@ class CompiledModel:
     relation_slots: tuple = ()  # index of each relation value in the knowns vector
     relation_is_time: tuple = ()  # True: a time event at time_events()[k], hit exactly
     initial_slot: int = -1  # index of initial() in the knowns vector, or -1
+    output_columns: tuple = ()  # per output name: its index in what outputs() returns
     state_spans: tuple = ()  # (file, line, col) | None: where each state is declared
     init_texts: tuple = ()  # one per initial equation
     init_spans: tuple = ()  # (file, line, col) | None per initial equation
@@ -70,6 +72,11 @@ class CompiledModel:
     code: bytes = field(default=b"", repr=False)  # marshalled code object of `source`
     python_tag: str = ""  # sys.implementation.cache_tag the code was marshalled with
     version: str = ""  # code generator version
+
+    @property
+    def n_output_values(self) -> int:
+        """Length of the list outputs() returns (distinct values)."""
+        return max(self.output_columns) + 1 if self.output_columns else len(self.output_names)
 
     @property
     def n_states(self) -> int:

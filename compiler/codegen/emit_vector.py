@@ -197,6 +197,7 @@ class VectorPlan:
         in_scan = {}
         for members in classes.values():
             for chain in self.chains(members):
+                chain = self.extend(chain, entries, in_scan)
                 for step, _ in chain[0]:
                     in_scan[step.target] = chain
         nodes, done = [], set()
@@ -228,6 +229,28 @@ class VectorPlan:
             return [Unit("scalar", item=step) for step, _ in members]
         return [Unit("group", members=[(s, t.leaves) for s, t in members],
                      template=members[0][1])]
+
+    def extend(self, chain, entries, in_scan):
+        """Start a chain one step earlier when its head is `p + r` with p computed by a plain
+        step and r alike the chain's other terms (p then becomes the scalar head): the whole
+        recurrence, base included, then sits in one contiguous run of slots."""
+        steps, template = chain
+        head = steps[0][0]
+        by_target = {item.target: item for item, t in entries
+                     if isinstance(item, Step) and item.guard is None}
+        for a in head.expr.args:
+            base = by_target.get(self.resolve(a.name)) if a.is_Symbol else None
+            if base is None or base.target in in_scan or base is head:
+                continue
+            others = [b for b in head.expr.args if b is not a]
+            rest = others[0] if len(others) == 1 else sympy.Add(*others, evaluate=False)
+            try:
+                tp = Template(rest, self.const)
+            except Unsupported:
+                continue
+            if tp.sig == template.sig:
+                return [(base, None), (head, tp.leaves)] + list(steps[1:]), template
+        return chain
 
     def chains(self, members) -> list:
         """Chains m_j = m_(j-1) + r_j (r_j of one template) among the steps of a class.

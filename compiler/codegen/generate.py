@@ -328,7 +328,11 @@ class Generator:
     def outputs_function(self, em, outputs, ind) -> list[str]:
         lines = [f"{ind}def outputs(t, x):"] + self.unpack_states(em, ind + "    ")
         lines += em.items(self.prog.steps, ind + "    ")
-        lines.append(f"{ind}    return [{', '.join(em.code_of(n) for n in outputs)}]")
+        codes = [em.code_of(n) for n in outputs]
+        self.output_codes = list(dict.fromkeys(codes))  # aliases share one value
+        column = {c: i for i, c in enumerate(self.output_codes)}
+        self.output_columns = tuple(column[c] for c in codes)
+        lines.append(f"{ind}    return [{', '.join(self.output_codes)}]")
         return lines
 
     def outputs_many_function(self, em, outputs, ind) -> list[str]:
@@ -348,7 +352,7 @@ class Generator:
             lines += vec.items(self.prog.steps, ind + "    ")
         except (CodegenError, Unsupported):
             return [f"{ind}outputs_many = None"]
-        return lines + [f"{ind}    return [{', '.join(em.code_of(n) for n in outputs)}]"]
+        return lines + [f"{ind}    return [{', '.join(self.output_codes)}]"]
 
     def jac_function(self, em, items, entries, has_jac, ind) -> list[str]:
         lines = [f"{ind}def jac(t, x):"]
@@ -377,7 +381,7 @@ class Generator:
     def init_functions(self, em, outputs, init, ind) -> list[str]:
         direct = ", ".join(em.pr(v) for v in init["direct_values"])
         lines = [f"{ind}def init_direct(t):", f"{ind}    return [{direct}]"]
-        slot = {n: f"o[{i}]" for i, n in enumerate(outputs)}
+        slot = {n: f"o[{self.output_columns[i]}]" for i, n in enumerate(outputs)}
         base = em.names
 
         def lookup(name):
@@ -410,7 +414,7 @@ class Generator:
             key=self.key, name=self.causal.name, source=source, mode=mode,
             state_names=prog.states, derivative_names=prog.derivatives,
             state_nominals=tuple(nominal), state_spans=self.state_spans(),
-            output_names=outputs, parameter_names=params,
+            output_names=outputs, output_columns=self.output_columns, parameter_names=params,
             parameter_defaults=defaults, parameter_bindings=bindings,
             constant_names=tuple(n for n in params if self.vars.get(n) is not None
                                  and self.vars[n].kind == "constant"),

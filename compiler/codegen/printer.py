@@ -121,7 +121,8 @@ class Printer:
 
     # arithmetic --------------------------------------------------------------------------
     def _Add(self, e) -> tuple[str, int]:
-        terms = sorted(e.args, key=lambda a: a.is_Number)  # constant last
+        # positive terms first (b - a, not -a + b: one negation less), constants last
+        terms = sorted(e.args, key=lambda a: (bool(a.is_Number), _is_negative(a)))
         out = self.paren(terms[0], ADD - 1)
         for t in terms[1:]:
             if _is_negative(t):

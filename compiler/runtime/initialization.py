@@ -165,8 +165,6 @@ class Initializer:
     def factor(self, J, rest, free):
         """A solver for J dz = r by blocks in block-lower-triangular order (the structure of
         the initial equations); a singular block is analysed (SVD) and reported."""
-        import scipy.linalg
-
         if J.size == 0:
             return lambda r: np.zeros(0)
         row_at = {k: i for i, k in enumerate(rest)}
@@ -174,27 +172,22 @@ class Initializer:
         rows = [row_at[k] for b_rows, _ in self.blocks for k in b_rows]
         cols = [col_at[c] for _, b_cols in self.blocks for c in b_cols]
         P = J[np.ix_(rows, cols)]
-        bounds, factors, a = [], [], 0
+        bounds, a = [], 0
         for b_rows, _ in self.blocks:
             b = a + len(b_rows)
             block = P[a:b, a:b]
-            with np.errstate(all="ignore"):
-                lu = scipy.linalg.lu_factor(block, check_finite=False) if b - a > 1 else None
-            pivots = np.abs(np.diag(lu[0])) if lu is not None else np.abs(block[0])
-            if not np.all(np.isfinite(pivots)) or \
-                    np.min(pivots) <= SINGULAR * max(np.max(np.abs(block)), 1e-300):
+            if not np.all(np.isfinite(block)) or _singular(block):
                 self.check_regular(block, [rest[rows[i]] for i in range(a, b)],
                                    [free[cols[j]] for j in range(a, b)])
             bounds.append((a, b))
-            factors.append(lu if lu is not None else float(block[0, 0]))
             a = b
 
         def solve(r):
             rp = r[rows]
             zp = np.empty(len(cols))
-            for (a, b), f in zip(bounds, factors):
+            for a, b in bounds:
                 rhs = rp[a:b] - P[a:b, :a] @ zp[:a] if a else rp[a:b]
-                zp[a:b] = rhs / f if isinstance(f, float) else scipy.linalg.lu_solve(f, rhs)
+                zp[a:b] = rhs / P[a, a] if b - a == 1 else np.linalg.solve(P[a:b, a:b], rhs)
             dz = np.empty(len(cols))
             dz[cols] = zp
             return dz
@@ -252,6 +245,21 @@ def _max_matching(rows, adj) -> dict:
         if row not in match:
             _augment(row, adj, owner, match)
     return match
+
+
+def _singular(block) -> bool:
+    """Numerically singular (small blocks by their singular values, large ones by a solve)."""
+    scale = np.max(np.abs(block))
+    if scale == 0.0:
+        return True
+    if len(block) <= 64:
+        s = np.linalg.svd(block, compute_uv=False)
+        return s[-1] <= SINGULAR * s[0]
+    try:
+        np.linalg.solve(block, np.ones(len(block)))
+    except np.linalg.LinAlgError:
+        return True
+    return False
 
 
 def _block_triangular(rows, adj, match) -> list:

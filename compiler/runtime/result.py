@@ -45,13 +45,18 @@ class Stats:
 class Result:
     """Trajectories at the output points: `res.time`, `res["inertia1.w"]`, `res.names`."""
 
-    def __init__(self, time, names, values, stats: Stats | None = None, parameters=None):
+    def __init__(self, time, names, values, stats: Stats | None = None, parameters=None,
+                 columns=None):
+        """values: one column per distinct trajectory; names[i] is column columns[i]
+        (default: column i), so aliases of one variable share their column."""
         self.time = np.asarray(time, dtype=float)
         self.names = tuple(names)
-        self.values = np.asarray(values, dtype=float).reshape(len(self.time), len(self.names))
+        columns = tuple(range(len(self.names))) if columns is None else tuple(columns)
+        width = max(columns) + 1 if columns else 0
+        self.values = np.asarray(values, dtype=float).reshape(len(self.time), width)
         self.stats = stats or Stats()
         self.parameters = dict(parameters or {})
-        self._index = {n: i for i, n in enumerate(self.names)}
+        self._index = dict(zip(self.names, columns))
 
     def __getitem__(self, name: str) -> np.ndarray:
         if name == "time":

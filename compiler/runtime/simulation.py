@@ -89,7 +89,15 @@ def simulate(compiled, start=None, stop=None, interval=None, tolerance=None, met
     stats.state_events, stats.time_events = events.state_events, events.time_events
     parameters = dict(zip(compiled.parameter_names, knowns))
     names = events.output_names if hybrid else compiled.output_names
-    return Result(times, names, values, stats, parameters)
+    return Result(times, names, values, stats, parameters, output_columns(compiled, names))
+
+
+def output_columns(compiled, names) -> tuple:
+    """Column of each recorded name: the compiled outputs' columns, then one column per
+    name appended by the runtime (the hybrid half's discrete values)."""
+    base = tuple(compiled.output_columns) or tuple(range(len(compiled.output_names)))
+    width = compiled.n_output_values
+    return base + tuple(range(width, width + len(names) - len(base)))
 
 
 def initial_state(compiled, events: Events, t0: float):
@@ -173,8 +181,9 @@ class Integration:
 
     def run(self, x0, times) -> np.ndarray:
         # column-major: each variable's trajectory is contiguous (fast to fill and to read)
-        values = np.empty((len(times), len(getattr(self.events, "output_names",
-                                                   self.c.output_names))), order="F")
+        extra = len(getattr(self.events, "output_names", self.c.output_names)) - \
+            len(self.c.output_names)
+        values = np.empty((len(times), self.c.n_output_values + extra), order="F")
         self.buffer = []
         self.output(times[:1], np.asarray(x0, dtype=float)[None, :], values, 0)
         try:
