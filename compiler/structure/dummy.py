@@ -10,10 +10,11 @@ default, prefer, always; within one stateSelect rank, variables without a fixed 
 (unless their best pivot is under 1% of the best); then the largest pivot. The choice is static
 when the chosen pivots depend only on parameters; otherwise it is made once with the Jacobian at
 the start values (parameter defaults and start values) and stays fixed for the run.
+The Jacobian is sparse (partials of each equation w.r.t. its incident candidates only) and the
+columns are chosen by the elimination in pivoting.py.
 """
 from __future__ import annotations
 
-import heapq
 import math
 from dataclasses import dataclass
 
@@ -23,15 +24,13 @@ import sympy
 from compiler.dae import DAE
 from compiler.structure.causal import DummyChoice
 from compiler.structure.derivatives import partials
+from compiler.structure.pivoting import pick
 from compiler.structure.report import names, structure_error
 from compiler.structure.startpoint import start_point, to_float
 from compiler.structure.system import System
 
 DUMMY_RANK = {"never": 0, "avoid": 2, "default": 3, "prefer": 4, "always": 5}
 DERIVATIVE_RANK = 1  # the antiderivative is itself a derivative symbol (der(x) as a state)
-PIVOT_TOLERANCE = 1e-9  # relative to the largest entry: below it a pivot counts as zero
-FIXED_PREFERENCE = 1e-2  # keep a fixed-start state unless the alternative pivot is this small
-NONE = (0.0, math.inf, math.inf)  # an empty heap's top: no entry, value 0
 
 
 @dataclass(frozen=True)
@@ -97,116 +96,10 @@ def numeric(matrix: list[dict], point) -> list[dict]:
     return [{j: entry_value(e, point) for j, e in row.items()} for row in matrix]
 
 
-class Elimination:
-    """Gaussian elimination with preference-ordered full pivoting on a sparse matrix.
-
-    Rows are {column: value} dicts. The pivot is the largest entry of the active rows among
-    the free columns of the most preferred stateSelect rank that has one above tolerance (ties:
-    lowest row, then lowest column), kept in one heap per (rank, fixed) with lazy deletion.
-    The values are those of the dense elimination, operation by operation, but computed only
-    where they are read: a chosen column is never updated again, and the columns of a rank
-    that the pivot search has not reached yet are brought up to date (by replaying the row
-    operations in order) only when it does; a chain of prefer-states never fills them in.
-    """
-
-    def __init__(self, rows: list[dict], groups: list[tuple]):
-        self.rows = [dict(r) for r in rows]
-        self.groups = groups
-        self.rank = [g[0] for g in groups]
-        self.active = set(range(len(rows)))
-        self.free = set(range(len(groups)))
-        self.by_column: dict = {}
-        self.heaps: dict = {}
-        for i, row in enumerate(self.rows):
-            for j, v in row.items():
-                self.by_column.setdefault(j, set()).add(i)
-                self.push(i, j, v)
-        largest = max((abs(v) for row in self.rows for v in row.values()), default=0.0)
-        self.tol = PIVOT_TOLERANCE * max(1.0, largest)
-        self.ranks = sorted(set(self.rank))
-        self.current = self.ranks[0] if self.ranks else 0  # columns up to this rank are current
-        self.history: list = []  # per step: (pivot row, [(row, factor), ...])
-
-    def push(self, i: int, j: int, value: float) -> None:
-        rank, fixed = self.groups[j]
-        heapq.heappush(self.heaps.setdefault((rank, fixed == 0), []), (-abs(value), i, j))
-
-    def top(self, key) -> tuple:
-        """(-|value|, row, col) of the largest valid entry of a heap, or `NONE`."""
-        heap = self.heaps.get(key, [])
-        while heap:
-            negative, i, j = heap[0]
-            if i in self.active and j in self.free and abs(self.rows[i].get(j, 0.0)) == -negative:
-                return heap[0]
-            heapq.heappop(heap)
-        return NONE
-
-    def next_pivot(self):
-        """The pivot (row, col) chosen by preference, or None if the remaining rows are singular."""
-        for rank in self.ranks:
-            if rank > self.current:
-                self.catch_up(rank)
-            loose = self.top((rank, True))
-            best = min(loose, self.top((rank, False)))  # ties: lowest row, then lowest column
-            if -best[0] <= self.tol:
-                continue
-            if -loose[0] > max(self.tol, FIXED_PREFERENCE * -best[0]):
-                return loose[1], loose[2]
-            return best[1], best[2]
-        return None
-
-    def catch_up(self, rank) -> None:
-        """Apply the row operations made so far, in order, to the columns of `rank`."""
-        for r, targets in self.history:
-            updates = [(j, v) for j, v in self.rows[r].items() if self.rank[j] == rank]
-            if updates:
-                self.apply(targets, updates)
-        self.current = rank
-
-    def eliminate(self, r: int, c: int) -> float:
-        """Take pivot (r, c): remove row r and column c, update the other rows; |pivot|."""
-        self.active.discard(r)
-        self.free.discard(c)
-        pivot_row, pivot = self.rows[r], self.rows[r][c]
-        targets = [(i, self.rows[i][c] / pivot) for i in sorted(self.by_column.pop(c, ()))
-                   if i in self.active and self.rows[i].get(c, 0.0) != 0.0]
-        self.history.append((r, targets))
-        self.apply(targets, [(j, v) for j, v in pivot_row.items()
-                             if j in self.free and self.rank[j] <= self.current])
-        return abs(float(pivot))
-
-    def apply(self, targets, updates) -> None:
-        """row_i -= factor * pivot row, on the `updates` (column, pivot-row value) only."""
-        for i, factor in targets:
-            row = self.rows[i]
-            for j, v in updates:
-                value = row.get(j, 0.0) - factor * v
-                row[j] = value
-                self.by_column.setdefault(j, set()).add(i)
-                self.push(i, j, value)
-
-    def run(self):
-        chosen, pivots = [], []
-        while self.active:
-            pick = self.next_pivot()
-            if pick is None:
-                return None, None
-            pivots.append(self.eliminate(*pick))
-            chosen.append(pick[1])
-        return chosen, pivots
-
-
-def pick_sparse(rows: list[dict], groups: list[tuple]):
-    """Column indices making a nonsingular square submatrix, by preference; None if none does.
-
-    `rows` are {column index: value}; `groups[j]` is (stateSelect rank, fixed) of column j."""
-    return Elimination(rows, groups).run()
-
-
 def pick_columns(a: np.ndarray, groups: list[tuple]):
-    """`pick_sparse` for a dense matrix."""
+    """`pivoting.pick` for a dense matrix: (chosen column indices, |pivots|) or (None, None)."""
     rows = [{j: float(v) for j, v in enumerate(row) if v != 0.0} for row in np.asarray(a, float)]
-    return pick_sparse(rows, groups)
+    return pick(rows, groups)
 
 
 def perturbed(point: dict, symbols) -> dict:
@@ -235,10 +128,9 @@ class Selector:
         system = self.system
         matrix = jacobian(system, rows, columns)
         groups = [priority(system, c) for c in columns]
-        chosen, pivots = pick_sparse(numeric(matrix, self.point), groups)
+        chosen, pivots = pick(numeric(matrix, self.point), groups)
         if chosen is None:
-            chosen, pivots = pick_sparse(numeric(matrix, perturbed(self.point, system.unknowns)),
-                                         groups)
+            chosen, pivots = pick(numeric(matrix, perturbed(self.point, system.unknowns)), groups)
         if chosen is None:
             raise self.singular(rows, columns)
         taken = set(chosen)
