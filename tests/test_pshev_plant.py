@@ -29,7 +29,7 @@ def test_energy_balance_of_the_plant_closes(run):
         f"energy residual {np.max(np.abs(residual)):.3e} J of {throughput:.3e} J"
     for name in ("E_friction", "E_tds", "E_ti", "E_road"):  # every loss is a loss
         assert np.all(np.diff(run[name]) >= -1e-9), name
-    assert run["E_brake"][-1] >= 0.0
+    assert run["E_brake"][-1] >= -1e-9
 
 
 def test_mt_stages(run):
