@@ -19,7 +19,8 @@ from compiler.codegen.printer import Printer
 from compiler.structure.causal import Assign, LinearSystem
 
 from test_runtime_models import (
-    D, S, build, chain, coupled_masses, implicit_pair, implicit_scalar, mass_spring,
+    D, S, absolute_chain, build, chain, coupled_masses, implicit_pair, implicit_scalar,
+    mass_spring,
 )
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -30,6 +31,7 @@ MODELS = {
     "coupled4": lambda: coupled_masses(4),
     "implicit_scalar": implicit_scalar,
     "implicit_pair": implicit_pair,
+    "absolute_chain": absolute_chain,
 }
 
 
@@ -68,6 +70,29 @@ def test_printed_code_evaluates_like_sympy(text):
         want = float(expr.subs(dict(zip((x, y, z), vals))).evalf(30))
         got = eval(code, ns, dict(zip("xyz", vals)))
         assert got == pytest.approx(want, rel=1e-13, abs=1e-14), code
+
+
+VECTOR_SAFE = ["x - y", "-x*y/z", "x**2 - 3*y**3", "1/(x*y)", "sqrt(x**2 + 1)", "1/sqrt(z)",
+               "exp(-x)*sin(y) + cos(z)", "atan2(y, x) + tanh(z)", "Abs(x) - sign(y)",
+               "Min(x, y) + Max(x, z, 0.5)", "Piecewise((x, x > y), (y**2, True))",
+               "log(z)/log(10)", "Mod(x, 0.3)", "floor(5*x) + ceiling(y)", "x/2 - y/3"]
+
+
+@pytest.mark.parametrize("text", VECTOR_SAFE)
+def test_numpy_printed_code_evaluates_like_sympy_elementwise(text):
+    expr = sympy.sympify(text)
+    x, y, z = sympy.symbols("x y z")
+    code = Printer({"x": "x", "y": "y", "z": "z"}, vector=True)(expr)
+    pts = np.array([(0.3, -0.7, 1.9), (1.4, 0.2, 0.6), (-0.5, 0.9, 2.5)])
+    got = eval(code, {"np": np}, {"x": pts[:, 0], "y": pts[:, 1], "z": pts[:, 2]})
+    want = [float(expr.subs(dict(zip((x, y, z), p))).evalf(30)) for p in pts]
+    np.testing.assert_allclose(np.broadcast_to(got, (3,)), want, rtol=1e-13, atol=1e-14)
+
+
+def test_recurrence_becomes_a_cumulative_sum_in_vector_mode():
+    src = compiled("absolute_chain", "vector").source
+    rhs = src[src.index("def rhs"):src.index("def outputs")]
+    assert rhs.count("_cumsum(") == 1 and "phi" not in rhs.replace("# phi", "")
 
 
 def test_unknown_function_is_a_clear_error():

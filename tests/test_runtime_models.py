@@ -179,6 +179,22 @@ def two_stiffness_oscillator(k1=4.0, k2=25.0, stop=4.0) -> CausalModel:
                  relations=[("$rel1", x > 0)], experiment=Experiment(0.0, stop, None, 1e-6))
 
 
+def absolute_chain(n: int = 8) -> CausalModel:
+    """States r_i; phi_i = phi_(i-1) + r_i (a recurrence, evaluated as a cumulative sum in
+    vector mode); r_i' = -phi_i + phi_(i-1)/2, stiffer for longer chains."""
+    blocks, states, init = [], [], []
+    blocks.append(Assign(S("phi0"), S("base") * S("time")))
+    for i in range(1, n + 1):
+        phi, r = S(f"phi{i}"), S(f"r{i}")
+        blocks.append(Assign(phi, S(f"phi{i - 1}") + r))
+        states.append(f"r{i}")
+        init.append(eq(r - sympy.Rational(1, i), f"r{i} = 1/{i}"))
+    for i in range(1, n + 1):
+        blocks.append(Assign(D(f"r{i}"), -S(f"phi{i}") + S(f"phi{i - 1}") / 2))
+    return build(f"Absolute{n}", states, blocks, params=[("base", 0.3)],
+                 algebraics=[f"phi{i}" for i in range(n + 1)], initial=init)
+
+
 def test_chain_builder_shape():
     m = chain(3)
     assert [s.name for s in m.states] == ["inertia1.phi", "inertia1.w", "inertia2.phi",
