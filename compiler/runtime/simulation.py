@@ -78,6 +78,10 @@ def simulate(compiled, start=None, stop=None, interval=None, tolerance=None, met
     stats = Stats(method=opts["method"], output_points=len(times), **init_stats)
     integration = (HybridIntegration if hybrid else Integration)(compiled, events, opts, stats,
                                                                  progress)
+    if compiled.n_states:  # scipy's import (~0.3 s cold) is a phase of its own in the stats
+        t = _time.perf_counter()
+        import scipy.integrate  # noqa: F401
+        wall["scipy import"] = _time.perf_counter() - t
     t = _time.perf_counter()
     values = integration.run(x0, times)
     if hybrid:
