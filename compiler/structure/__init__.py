@@ -6,6 +6,9 @@ reduction (pantelides.py) -> dummy-derivative state selection (dummy.py) -> BLT 
 """
 from __future__ import annotations
 
+import gc
+from contextlib import contextmanager
+
 from compiler.dae import DAE
 from compiler.structure.alias import eliminate_aliases
 from compiler.structure.blt import sort_blocks
@@ -20,8 +23,27 @@ from compiler.structure.tearing import solve_block
 __all__ = ["causalize", "causal_blocks"]
 
 
+@contextmanager
+def collector_paused():
+    """Python's cyclic garbage collector off for the duration: the steps build many small,
+    acyclic sympy objects, and each full collection walks every live object, which makes
+    large models superlinear (about a fifth of the time at 400 inertias). Restored after."""
+    was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was_enabled:
+            gc.enable()
+
+
 def causalize(dae: DAE) -> CausalModel:
     """Sort the DAE into blocks that compute every unknown from time, states and knowns."""
+    with collector_paused():
+        return causal_model(dae)
+
+
+def causal_model(dae: DAE) -> CausalModel:
     aliases = eliminate_aliases(dae)
     check_balance(aliases.system, (len(dae.equations), len(dae.of_kind("continuous"))))
     reduced = reduce_index(aliases.system)
