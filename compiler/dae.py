@@ -156,8 +156,9 @@ def from_flat(flat) -> DAE:
     variables = tuple(_dae_var(v) for v in flat.variables if v.type != "String")
     kinds = {v.symbol: v.kind for v in variables}
     equations, discrete = [], []
+    in_when = _when_targets(flat.when_clauses)
     for eq in flat.equations:
-        target = _discrete_target(eq, kinds)
+        target = _discrete_target(eq, kinds, in_when)
         if target is not None:
             discrete.append(target)
         else:
@@ -201,12 +202,22 @@ def _residual(eq):
     return sympy.sympify(eq.lhs - eq.rhs)
 
 
-def _discrete_target(eq, kinds):
-    """(symbol, expr, span) when the equation defines a discrete variable, else None."""
+def _discrete_target(eq, kinds, in_when=frozenset()):
+    """(symbol, expr, span) when the equation defines a discrete variable, else None.
+
+    A discrete variable that a when-clause assigns is defined there: an equation such as
+    `plant.tau = controller.y` (from a connect) is then a continuous equation that uses it.
+    """
     for a, b in ((eq.lhs, eq.rhs), (eq.rhs, eq.lhs)):
-        if isinstance(a, sympy.Symbol) and kinds.get(a) == "discrete":
+        if isinstance(a, sympy.Symbol) and kinds.get(a) == "discrete" and a not in in_when:
             return (a, b, eq.span)
     return None
+
+
+def _when_targets(whens) -> frozenset:
+    """The variables assigned by when-clauses."""
+    return frozenset(a[1] for w in whens for _, actions in w.branches for a in actions
+                     if a[0] == "assign")
 
 
 def _derivatives(equations, initial, whens, kinds) -> dict:

@@ -284,8 +284,9 @@ class EventCode:
             inner = body + "    "
             if not actions:
                 lines.append(f"{inner}pass")
-            for a_index, a in enumerate(actions):
-                lines += self.action_lines(a, pr, inner, numbering.get((k, b, a_index)))
+            numbered = [(a, numbering.get((k, b, i))) for i, a in enumerate(actions)]
+            for a, number in _branch_order(numbered, self.real):
+                lines += self.action_lines(a, pr, inner, number)
         return lines
 
     def action_lines(self, a, pr, ind, number) -> list:
@@ -374,6 +375,34 @@ def _unit_targets(u) -> list:
     if u[0] == "equation":
         return [u[1]]
     return [a[1].name for _, actions in u[2].branches for a in actions if a[0] == "assign"]
+
+
+def _branch_order(numbered, syms) -> list:
+    """The actions of one when-branch in evaluation order.
+
+    Equations (`y = ...; z = y + 1`) are simultaneous: an assignment follows those whose
+    targets it reads. An algorithm (`n := n + 1`) was executed symbolically by the flattener,
+    so its expressions are in the values at entry, which are the pre values (Modelica 11.1.2);
+    a branch that reads its own target can only be an algorithm, and there targets read as
+    pre(target).
+    """
+    assigns = [(a, n) for a, n in numbered if a[0] == "assign"]
+    rest = [(a, n) for a, n in numbered if a[0] != "assign"]
+    targets = {a[1].name for a, _ in assigns}
+    if any(a[1].name in _names(a[2]) for a, _ in assigns):  # algorithm: entry = pre
+        pre = {syms.symbol(t): syms.symbol(f"pre({t})") for t in targets}
+        fix = lambda e: syms(e).xreplace({k: v for k, v in pre.items()})
+        return [((a[0], a[1], fix(a[2])), n) for a, n in assigns] + \
+            [((a[0], *[fix(e) if not isinstance(e, str) else e for e in a[1:]]), n)
+             if a[0] in ("reinit", "assert") else (a, n) for a, n in rest]
+    order, pending = [], list(assigns)
+    while pending:
+        waiting = {p[0][1].name for p in pending}
+        ready = [p for p in pending if not (_names(p[0][2]) & (waiting - {p[0][1].name}))]
+        pick = ready[0] if ready else pending[0]
+        order.append(pick)
+        pending.remove(pick)
+    return order + rest
 
 
 def _truth(code: str) -> str:

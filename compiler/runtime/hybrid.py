@@ -74,6 +74,7 @@ class Hybrid(Events):
         self.event_rows: list = []  # (t, before, after) when event points are recorded
         self.record_events = False
         self.history: list = []
+        self.initializing = False
         self.output_names = tuple(compiled.output_names) + tuple(L.discrete_names)
         self._discrete_slots = list(L.discrete_slots)
         self._checks = bool(L.assertion_messages)
@@ -137,6 +138,8 @@ class Hybrid(Events):
     def firing(self, t, x) -> list:
         """Per when-clause: the branch whose condition became true (an edge), or -1."""
         self.cond = cond = self.bound_fns["conditions"](t, x, self.knowns)
+        if self.initializing:
+            self.cond_pre = self.without_initial(t, x)
         pre, fire, k = self.cond_pre, [], 0
         for nb in self.layout.when_branches:
             f = -1
@@ -313,8 +316,9 @@ class Hybrid(Events):
             x0, stats = initialize(compiled, self.fns, t0)
             self.capture(t0, x0)
             before = [d[s] for s in self.layout.bound_slots]
-            self.init_edges(t0, x0)
+            self.initializing = True
             r, m, _ = self.consistent(t0, x0, False)
+            self.initializing = False
             self.actions(t0, m)
             if [d[s] for s in self.layout.bound_slots] == before and not r:
                 break
@@ -330,15 +334,17 @@ class Hybrid(Events):
         self.clocks_done(t0, x0, due)
         return x0, stats
 
-    def init_edges(self, t0, x0) -> None:
+    def without_initial(self, t0, x0) -> list:
         """At initialization a when-condition fires only through initial(): its 'previous'
-        value is its value with initial() false."""
+        value is its value, at the same point, with initial() false."""
         s = self.c.initial_slot
         d = self.knowns
-        if s >= 0:
-            d[s] = 0.0
-        self.cond_pre = self.bound_fns["conditions"](t0, x0, d)
-        if s >= 0:
+        if s < 0:
+            return self.cond
+        d[s] = 0.0
+        try:
+            return self.bound_fns["conditions"](t0, x0, d)
+        finally:
             d[s] = 1.0
 
     # clocks ------------------------------------------------------------------------------
@@ -399,7 +405,10 @@ class HybridIntegration(Integration):
         t, k = self.opts["start"], 1
         solver, resume = None, False
         while t < stop and ev.terminated is None:
-            t_end = min(stop, ev.next_time_event(t))
+            t_event = ev.next_time_event(t)
+            if abs(t_event - stop) <= 1e-12 * max(1.0, abs(stop)):
+                t_event = stop  # an event at the stop time is an event
+            t_end = min(stop, t_event)
             if resume:
                 self.resume(solver, t_end)
             else:
@@ -408,8 +417,8 @@ class HybridIntegration(Integration):
                 solver = self.fresh(t, x, t_end, solver)
             k, t, x, state_event = self.advance(solver, times, values, k)
             self.flush(values)
-            if t >= stop and not state_event:
-                break
+            if not state_event and t_end < t_event:
+                break  # the stop time, no event there
             binds, before = ev.binds, self.snapshot(t, x)
             if state_event:
                 x_new = ev.settle(t, x)
@@ -468,19 +477,25 @@ class HybridIntegration(Integration):
     def without_states(self, times, values) -> None:
         """A model without states: time events, and the relations checked at output points."""
         ev, stop, nt = self.events, self.opts["stop"], len(times)
-        x, k = np.zeros(0), 1
+        x, k, t = np.zeros(0), 1, self.opts["start"]
         while k < nt and ev.terminated is None:
-            te = ev.next_time_event(float(times[k - 1]))
-            j = int(np.searchsorted(times, min(te, stop), side="left"))
+            te = ev.next_time_event(t)
+            j = nt if te > stop else int(np.searchsorted(times, te, side="left"))
             for i in range(k, j):
-                if ev.crossed(float(times[i]), x):
-                    ev.state_events += 1
-                    ev.settle(float(times[i]), x)
+                ti = float(times[i])
+                ks = ev.crossed(ti, x)
+                if ks:  # located in time: without states everything is a function of time
+                    self.flush(values)
+                    t_ev = ev.locate(lambda _t: x, max(t, float(times[i - 1])), ti, ks)
+                    before = self.snapshot(t_ev, x)
+                    ev.settle(t_ev, x)
+                    self.after_event(t_ev, x, times, values, i, before)
                 self.output(times[i:i + 1], x[None, :], values, i)
             self.flush(values)
             k = max(k, j)
             if te > stop:
-                continue
+                break
+            t = te
             ev.time_events += 1
             before = self.snapshot(te, x)
             ev.time_event(te, x)
