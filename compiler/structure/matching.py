@@ -33,13 +33,16 @@ def recursion_limit(depth: int):
 
 
 def maximum_matching(rows: Sequence[Iterable], columns: Sequence) -> dict:
-    """A maximum matching: row index -> column (only matched rows appear)."""
+    """A maximum matching: row index -> column (only matched rows appear).
+
+    The edges go in in row order and, per row, in column order, so that the matching does not
+    depend on the iteration order of the rows' sets (string hashing differs per process)."""
     m = len(rows)
     column_index = {c: m + j for j, c in enumerate(columns)}
     graph = nx.Graph()
     graph.add_nodes_from(range(m + len(columns)))
-    graph.add_edges_from((i, column_index[c]) for i, row in enumerate(rows) for c in row
-                         if c in column_index)
+    graph.add_edges_from((i, j) for i, row in enumerate(rows)
+                         for j in sorted(column_index[c] for c in row if c in column_index))
     with recursion_limit(2 * (m + len(columns)) + 1000):
         matched = hopcroft_karp_matching(graph, top_nodes=range(m))
     return {i: columns[matched[i] - m] for i in range(m) if i in matched}
