@@ -3,6 +3,9 @@
 alias elimination (alias.py) -> balance check and matching (matching.py) -> Pantelides index
 reduction (pantelides.py) -> dummy-derivative state selection (dummy.py) -> BLT sorting
 (blt.py) -> solving and tearing of the blocks (tearing.py); initial equations (initial.py).
+Helpers: cheap partial derivatives (derivatives.py), the dummy-derivative column choice
+(pivoting.py). Every step is meant to cost about linearly in the size of the model
+(tests/test_structure_scaling.py).
 """
 from __future__ import annotations
 

@@ -5,7 +5,8 @@ Equations are matched to the highest derivatives only. An equation that cannot b
 differentiated with respect to time and all coloured variables replaced by their derivatives,
 until every highest-order equation is matched. Differentiation is symbolic:
 d/dt r(v..., t) = sum(dr/dv * der(v)) + dr/dt, where parameters, discrete, pre-, relation and
-sample symbols have derivative zero; the derivative of `der(x)` is `der(der(x))`.
+sample symbols have derivative zero; the derivative of `der(x)` is `der(der(x))`. Only the
+partials of the symbols that vary are taken (derivatives.partials, term by term).
 """
 from __future__ import annotations
 
