@@ -101,7 +101,8 @@ class Model:
         return simulate(self.compiled(), **options)
 
     def _source_key(self) -> str:
-        spec = {"v": VERSION, "target": os.path.abspath(self.target)
+        from compiler.codegen.cache import toolchain_digest
+        spec = {"v": VERSION, "toolchain": toolchain_digest(), "target": os.path.abspath(self.target)
                 if os.path.isfile(self.target) else self.target,
                 "model": self.model_arg, "path": os.environ.get("PSHEV_PATH", ""),
                 "extra": [str(p) for p in (self.path or [])]}

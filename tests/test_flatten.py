@@ -231,3 +231,17 @@ equation
 end Top;
 """, "Top")
     assert flat.equations[0].rhs == sympy.Float(2.5)
+
+
+def test_array_of_a_derived_type_keeps_type_attributes_per_element(tmp_path):
+    flat = flat_of(tmp_path, """
+type Angle = Real(final quantity = "Angle", final unit = "rad");
+model Top
+  parameter Angle a[2] = {1, 2};
+  Real x;
+equation
+  x = a[1] + a[2];
+end Top;
+""", "Top")
+    assert [flat.var(f"a[{i}]").binding for i in (1, 2)] == [1, 2]
+    assert flat.var("a[2]").unit == "rad"

@@ -14,7 +14,32 @@ import pickle
 import tempfile
 from pathlib import Path
 
-VERSION = "codegen-6"  # bump whenever the generated code or CompiledModel changes
+_PACKAGE = Path(__file__).resolve().parent
+
+
+def source_digest(*folders: Path) -> str:
+    """A short hash of the Python sources (and grammar) under `folders`, from their names,
+    sizes and modification times: a cached result made by other compiler code than the
+    running one is never reused (an edit changes the time stamp; reading the files would cost
+    more than the cache hit it guards)."""
+    h = hashlib.sha256()
+    for folder in folders:
+        for f in sorted(folder.rglob("*")):
+            if f.suffix in (".py", ".lark") and "__pycache__" not in f.parts:
+                st = f.stat()
+                h.update(f"{f.relative_to(folder.parent).as_posix()}:{st.st_size}:"
+                         f"{st.st_mtime_ns};".encode())
+    return h.hexdigest()[:16]
+
+
+# The generated code depends on the code generator itself: its source is part of the version.
+VERSION = "codegen-6+" + source_digest(_PACKAGE)
+
+
+def toolchain_digest() -> str:
+    """The hash of the whole front end and compiler (for caches keyed by source files)."""
+    root = _PACKAGE.parent.parent
+    return source_digest(root / "compiler", root / "pshev_dsl")
 
 
 def cache_dir() -> Path:

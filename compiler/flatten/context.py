@@ -48,22 +48,26 @@ class Flattener:
         if cls is not None and cls.kind in ("package", "function"):
             raise NameLookupError(f"'{comp.type_name.dotted}' is a {cls.kind}, not a type "
                                   f"for component '{comp.name}'", comp.type_name.span)
-        mod = merge(mod, tmod, name=comp.name)
         prefixes = _inherit_prefixes(parent.prefixes, comp.prefixes, tprefixes)
-        dims = tuple(self._dim(d, env, mod, comp) for d in comp.dims) + tdims
-        node = Node(path, parent, cls, builtin, mod, prefixes, comp, ctx=self,
-                    connector=t.connector)
-        if dims:
-            node.elements = self._elements(node, dims)
+        own_dims = tuple(self._dim(d, env, mod, comp) for d in comp.dims)
+        node = Node(path, parent, cls, builtin, merge(mod, tmod, name=comp.name), prefixes,
+                    comp, ctx=self, connector=t.connector)
+        if own_dims or tdims:
+            node.elements = self._elements(node, mod, tmod, own_dims, tdims)
         else:
             self._register(node)
         return node
 
-    def _elements(self, node: Node, dims: tuple) -> np.ndarray:
+    def _elements(self, node: Node, mod, tmod, own_dims: tuple, tdims: tuple) -> np.ndarray:
+        """Element instances: the declaration's modifier is split over the elements, the
+        type's modifier applies to each element (split only over the type's own dims)."""
+        dims = own_dims + tdims
         arr = np.empty(dims, dtype=object)
         for idx in element_indices(dims):
             name = f"{node.path}[{','.join(map(str, idx))}]"
-            el = Node(name, node.parent, node.scope, node.builtin, element_of(node.mod, idx),
+            emod = merge(element_of(mod, idx), element_of(tmod, idx[len(own_dims):])
+                         if tdims else tmod, name=name)
+            el = Node(name, node.parent, node.scope, node.builtin, emod,
                       node.prefixes, node.decl, ctx=self, connector=node.connector)
             self._register(el)
             arr[tuple(i - 1 for i in idx)] = el

@@ -24,7 +24,21 @@ def plain_coefficient(term, v):
 def term_partial(term, v):
     """d term / d v for one term that contains v."""
     coefficient = plain_coefficient(term, v)
-    return coefficient if coefficient is not None else sympy.diff(term, v)
+    if coefficient is not None:
+        return coefficient
+    if term.has(sympy.Abs, sympy.sign):
+        return real_diff(term, v)
+    return sympy.diff(term, v)
+
+
+def real_diff(expr, v):
+    """d expr / d v with every symbol taken as real, so that d|u|/du = sign(u) (sympy's
+    default for symbols of unknown domain is a complex formula), and d sign(u)/du = 0 where
+    it exists (the jump itself is an event, not a derivative)."""
+    reals = {s: sympy.Dummy(s.name, real=True) for s in expr.free_symbols}
+    back = {d: s for s, d in reals.items()}
+    d = sympy.diff(expr.xreplace(reals), reals[v])
+    return d.replace(sympy.DiracDelta, lambda *a: sympy.Integer(0)).xreplace(back)
 
 
 def partial(expr, v):
