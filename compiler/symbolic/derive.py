@@ -211,6 +211,11 @@ class Search:
             for b in orders:
                 self.occ.setdefault(b, set()).add(rid)
         self.top = [max((max(ks) for ks in o.values()), default=0) for o in self.orders]
+        self.rough = [_nonsmooth_bases(r.expr, view.varying) for r in residuals]
+        self.target_bases = {split_order(s.name)[0] for s in request.target.free_symbols}
+        for orders in self.orders:  # a = R*der(der(phi)): phi is the target too, for messages
+            if len(orders) == 2 and set(orders) & self.target_bases:
+                self.target_bases |= set(orders)
 
     def unknown(self, sym) -> bool:
         return self.view.varying(sym) and sym not in self.knowns
@@ -222,20 +227,24 @@ class Search:
             self.instances[key] = base
         return self.instances[key]
 
-    def select(self, level: int, prune: bool, leading: bool) -> list:
+    def select(self, level: int, prune: bool, leading: bool, smooth: bool) -> list:
         """The instances (residual, times differentiated) reachable from the target's unknowns.
 
         A needed unknown x^(k) brings in every residual with x at some order j <= k,
         differentiated k - j times if that stays within `level`. The unknowns of a chosen
         instance become needed in turn; with `leading`, only each base's highest order there
         (lower orders are coefficients that cancel in the combination, as the spring and
-        damper terms do); with `prune`, never the variables of the knowns and the target.
+        damper terms do); with `prune`, never the variables of the knowns and the target;
+        with `smooth`, not through a residual that holds the variable only inside min, max,
+        abs or if-expressions (limiters, whose derivatives are piecewise and rarely help).
         """
         seeds = [s for s in self.request.target.free_symbols if self.unknown(s)]
         needed, seen, chosen = deque(seeds), set(seeds), set()
         while needed:
             base, k = split_order(needed.popleft().name)
             for rid in sorted(self.occ.get(base, ())):
+                if smooth and base in self.rough[rid]:
+                    continue
                 for j in sorted(self.orders[rid][base]):
                     d = k - j
                     if d < 0 or self.top[rid] + d > level or (rid, d) in chosen:
@@ -260,35 +269,75 @@ class Search:
             top[b] = max(top.get(b, -1), k)
         return [symbol_at(b, k) for b, k in top.items()]
 
-    def attempt(self, level: int, prune: bool, leading: bool = True) -> Outcome:
-        keys = self.select(level, prune, leading)
+    def attempt(self, level: int, prune: bool = True, leading: bool = True,
+                smooth: bool = True, keep=None) -> Outcome:
+        keys = self.select(level, prune, leading, smooth)
         rows = [(key, self.instance(*key)) for key in keys]
-        return LinearSystem(rows, self.request.target, self.unknown, _keep_score,
+        return LinearSystem(rows, self.request.target, self.unknown, keep or _keep_score,
                             self.knowns).solve()
+
+    def report_score(self, sym):
+        """For messages: keep free what a user would add as a known (not the target's own
+        variables; top-level names; high orders, like the knowns of a jerk law)."""
+        base, order = split_order(sym.name)
+        return (base not in self.target_bases, -base.count("."), order, -len(base))
+
+    def check_known_relations(self) -> None:
+        """Residuals made only of the knowns' variables (lever kinematics between measured
+        angles, say) give relations among the knowns once differentiated to their orders."""
+        rels = []
+        for rid, orders in enumerate(self.orders):
+            if not orders or not set(orders) <= self.protected:
+                continue
+            for d in range(0, self.levels()[-1] - self.top[rid] + 1):
+                inst = self.instance(rid, d)
+                syms = [s for s in inst.free_symbols if self.view.varying(s)]
+                if syms and all(s in self.knowns for s in syms):
+                    rels.append(inst)
+        _check_relations(Outcome(None, (), (), tuple(rels)), self.knowns)
 
     def levels(self) -> range:
         orders = [split_order(s.name)[1] for s in self.request.target.free_symbols
                   if self.view.varying(s)] + [split_order(k.name)[1] for k in self.knowns]
         low = max(1, min(orders, default=1))
-        return range(low, max(orders, default=1) + 3)
+        return range(low, max(orders, default=1) + 2)
 
     def run(self):
         """(outcome, level) of the first level that determines the target, else
-        (the most telling failure, None)."""
+        (the failure of the narrowest search at the top level, None).
+
+        Levels run from the lowest order in the request to one above the highest, with the
+        narrow search (leading orders, stopping at the knowns); at the top level the search
+        that follows every order comes as a fallback. Limiter equations (a variable only inside
+        min/max/abs/if) are never differentiated for that variable.
+        """
+        self.check_known_relations()
         last = None
         for level in self.levels():
-            out = self.attempt(level, prune=True)
+            out = self.attempt(level)
             _check_relations(out, self.knowns)
             if out.value is not None:
                 return out, level
             last = out
         top = self.levels()[-1]
-        for prune in (True, False):
-            out = self.attempt(top, prune=prune, leading=False)
-            _check_relations(out, self.knowns)
-            if out.value is not None:
-                return out, top
-        return last, None
+        out = self.attempt(top, leading=False)
+        _check_relations(out, self.knowns)
+        if out.value is not None:
+            return out, top
+        natural = max(self.levels()[0], top - 1)  # the highest order in the request
+        return self.attempt(natural, keep=self.report_score), None
+
+
+_ROUGH = (sympy.Min, sympy.Max, sympy.Abs, sympy.sign, sympy.Piecewise, sympy.floor,
+          sympy.ceiling, sympy.Heaviside)
+
+
+def _nonsmooth_bases(expr, varying) -> set:
+    """Bases of the variables that occur inside min, max, abs, sign, if-expressions ..."""
+    out = set()
+    for node in expr.atoms(*_ROUGH):
+        out |= {split_order(s.name)[0] for s in node.free_symbols if varying(s)}
+    return out
 
 
 def _keep_score(sym):
@@ -346,13 +395,19 @@ def derive(dae, target: str, knowns: Sequence[str], solve_for: Optional[str] = N
 
 
 def _not_expressible(request: Request, outcome: Outcome) -> DerivationError:
-    left = list(outcome.free) + [s for s in outcome.nonlinear if s not in outcome.free]
-    names = ", ".join(s.name for s in left[:8]) + (" ..." if len(left) > 8 else "")
     given = ", ".join(request.known_texts) or "none"
-    return DerivationError(
-        f"'{request.target_text}' cannot be expressed in the knowns ({given}): it still "
-        f"depends on {names}; add {'it' if len(left) == 1 else 'them'} (or quantities that "
-        "determine them) to --known")
+    head = f"'{request.target_text}' cannot be expressed in the knowns ({given}): "
+    free = [s.name for s in outcome.free]
+    nonlinear = [s.name for s in outcome.nonlinear if s not in outcome.free]
+    if free:
+        need = ("one more known is needed" if len(free) == 1
+                else f"{len(free)} more knowns are needed")
+        msg = head + f"{need}, for example {', '.join(free[:6])}"
+        if nonlinear:
+            msg += f"; it also depends on {', '.join(nonlinear[:6])} through nonlinear terms"
+    else:
+        msg = head + f"it still depends on {', '.join(nonlinear[:8]) or 'unknowns'}"
+    return DerivationError(msg + " (add them to --known, or quantities that determine them)")
 
 
 def solve_linear(expression, given, unknown, knowns) -> sympy.Expr:
