@@ -1,0 +1,127 @@
+"""Runs of the mode-transition scenario: (case, strategy) on one compiled model, CSV per run.
+
+The compiled model is compiled once; every run changes parameters only (strategy, j_set, the
+case's mass, slope, controller TI damping and estimation errors), so nothing is recompiled.
+`simulate` is compiler.runtime.simulate (scipy's DOP853 by default: on this model it gives the
+same jerk as LSODA and RK45 at tolerance 1e-8 within 2e-3 m/s^3, in the least wall time).
+"""
+from __future__ import annotations
+
+import math
+import os
+import sys
+import time as _time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import cases as C
+from .metrics import ARMS_WINDOW, RunMetrics, run_metrics
+
+METHOD = "DOP853"
+TOLERANCE = 1e-6
+INTERVAL = 1e-3
+
+# Signals written to each run's CSV (glob patterns over the result names).
+CSV_SIGNALS = (
+    "plant.jerk", "plant.acc", "plant.v", "plant.w_eng", "plant.w_ring", "plant.w_MG1",
+    "plant.w_MG2", "plant.tau_TI", "plant.mg1.tau", "plant.mg2.tau", "plant.engine.tau",
+    "plant.tds.tau", "plant.brakeB1.tau", "plant.pB1", "plant.throttle", "plant.ignition",
+    "dccs.sup.stage", "dccs.tauMG1_ref", "dccs.tauMG2_ref", "dccs.dist.U1", "dccs.dist.U2",
+    "dccs.tcrl.Y1", "dccs.tcrl.Y2", "dccs.tcrl.lo1", "dccs.tcrl.hi1", "dccs.tcrl.lo2",
+    "dccs.tcrl.hi2", "dccs.tcrl.j_est", "dccs.adfc.dT1", "dccs.adfc.dT2",
+    "dccs.dste.T_TI_hat", "dccs.dste.T_S_hat", "dccs.wso.w_B", "dccs.ems.w_ref",
+    "dccs.ems.T_eng_des", "dccs.est.T_c_hat",
+)
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    case: C.Case
+    strategy: int
+    j_set: float = 7.0
+
+    @property
+    def label(self) -> str:
+        return f"{self.case.name}_{C.STRATEGIES[self.strategy]}"
+
+
+@dataclass
+class Run:
+    spec: RunSpec
+    result: object  # compiler.runtime.Result
+    metrics: RunMetrics
+    wall: float  # s
+    simulated: float  # s
+    extra: dict = field(default_factory=dict)
+
+    def signal(self, name: str) -> np.ndarray:
+        return self.result[name]
+
+
+def scenario_params(spec: RunSpec, prefix: str = "") -> dict:
+    """Parameter overrides for compiler.runtime.simulate (names of ModeTransition)."""
+    return {prefix + k: float(v) for k, v in C.run_params(spec.case, spec.strategy,
+                                                           spec.j_set).items()}
+
+
+def run_one(compiled, spec: RunSpec, start=None, stop=None, t_from: float = C.T_MT,
+            arms_window: float = ARMS_WINDOW, method: str = METHOD) -> Run:
+    """Simulate one (case, strategy) and compute its metrics."""
+    from compiler.runtime import simulate
+
+    t0 = _time.perf_counter()
+    res = simulate(compiled, start=start, stop=stop, interval=INTERVAL, tolerance=TOLERANCE,
+                   method=method, params=scenario_params(spec), progress=False)
+    wall = _time.perf_counter() - t0
+    m = run_metrics(res.time, res["plant.jerk"], res["plant.acc"], t_from, arms_window)
+    return Run(spec, res, m, wall, float(res.time[-1] - res.time[0]))
+
+
+def run_all(compiled, specs, progress=None, **options) -> list[Run]:
+    """Run the specs in order; a tqdm bar on stderr when it is a terminal (progress=None)."""
+    if progress is None:
+        progress = bool(getattr(sys.stderr, "isatty", lambda: False)())
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(specs), desc="pshev mt", unit="run", file=sys.stderr, leave=False)
+    out = []
+    try:
+        for spec in specs:
+            if bar is not None:
+                bar.set_postfix_str(spec.label)
+            out.append(run_one(compiled, spec, **options))
+            if bar is not None:
+                bar.update(1)
+    finally:
+        if bar is not None:
+            bar.close()
+    return out
+
+
+def write_csv(run: Run, out_dir: str) -> str:
+    """One CSV per run: time and the signals of CSV_SIGNALS that the result holds."""
+    os.makedirs(out_dir, exist_ok=True)
+    path = os.path.join(out_dir, f"{run.spec.label}.csv")
+    names = [n for n in CSV_SIGNALS if n in run.result]
+    run.result.to_csv(path, names)
+    return path
+
+
+def default_specs(case_names, strategies, j_set: float, seed: int = 0) -> list[RunSpec]:
+    """Specs for the chosen cases ('nominal', 'case1'..'case3', 'dste_a', 'dste_b')."""
+    table = {c.name: c for c in [C.NOMINAL, *C.table3_cases(seed), *C.dste_cases()]}
+    specs = []
+    for name in case_names:
+        for s in strategies:
+            specs.append(RunSpec(table[name], s, j_set))
+    return specs
+
+
+def realtime_factor(runs) -> float:
+    """Simulated seconds of one case over the wall time of all its runs together (> 1:
+    faster than real time)."""
+    wall = sum(r.wall for r in runs)
+    return runs[0].simulated / wall if wall > 0 else math.inf

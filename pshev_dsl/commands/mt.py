@@ -1,0 +1,173 @@
+"""`pshev mt`: the EV -> ECVT mode-transition study of the seed paper (section V) with the DCCS."""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+
+from pshev_dsl.diagnostics import UsageError
+
+NAME = "mt"
+HELP = "run the mode-transition study (BC, TCRL, TCRL-ADFC): Table 4 analogue, CSV, figures"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--case", default="nominal",
+                        help="nominal (default), 1, 2, 3 (the Table 3 cases) or all")
+    parser.add_argument("--strategy", default="all",
+                        help="BC, TCRL, TCRL-ADFC or all (default)")
+    parser.add_argument("--jset", type=float, default=7.0, help="preset jerk j_set (m/s^3)")
+    parser.add_argument("--dste", action="store_true",
+                        help="also run the observer check of Fig 16 (m = 1530 kg flat, "
+                             "m = 2000 kg on 9 %%)")
+    parser.add_argument("--all", action="store_true",
+                        help="everything: nominal and Table 3 cases, all strategies, Fig 16")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the random road slopes")
+    parser.add_argument("--out", default="mt_out", help="folder for the CSV files and figures")
+    parser.add_argument("--no-figures", action="store_true", help="write no PNG figures")
+    parser.add_argument("--arms-window", type=float, default=1.0,
+                        help="integration time of the A_RMS running RMS (s)")
+    parser.add_argument("--start", type=float, help="start time (default 3.0 s)")
+    parser.add_argument("--stop", type=float, help="stop time (default 5.5 s)")
+    parser.add_argument("--method", default="DOP853", help="integration method")
+    parser.add_argument("--json", action="store_true", help="print the table as JSON")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def run(args) -> int:
+    from compiler.mt import cases as C
+    from compiler.mt import report, study
+
+    strategies, case_names = _selection(args, C)
+    _check_numbers(args)
+    compiled = _compiled(C.MODEL)
+    specs = study.default_specs(case_names, strategies, args.jset, args.seed)
+    runs = study.run_all(compiled, specs, progress=False if args.quiet else None,
+                         start=args.start, stop=args.stop, arms_window=args.arms_window,
+                         method=args.method)
+    checks = _checks(runs)
+    os.makedirs(args.out, exist_ok=True)
+    csvs = [study.write_csv(r, args.out) for r in runs]
+    figures = [] if args.no_figures else _figures(runs, args.out)
+    if args.json:
+        doc = report.as_json(runs, args.jset, args.arms_window)
+        doc["checks"] = checks
+        doc["files"] = {"csv": csvs, "figures": figures}
+        print(json.dumps(doc, indent=2, default=float))
+        return 0
+    print(report.text(runs, args.jset, args.arms_window))
+    print()
+    for line in _check_lines(checks):
+        print(line)
+    print(_speed_line(runs, C, study))
+    print(f"wrote {len(csvs)} CSV file(s) and {len(figures)} figure(s) to {args.out}/")
+    return 0
+
+
+def _selection(args, C):
+    if args.all:
+        return [1, 2, 3], ["nominal", "case1", "case2", "case3", "dste_a", "dste_b"]
+    if args.strategy == "all":
+        strategies = [1, 2, 3]
+    elif args.strategy in C.STRATEGY_IDS:
+        strategies = [C.STRATEGY_IDS[args.strategy]]
+    else:
+        raise UsageError(f"unknown strategy '{args.strategy}' (BC, TCRL, TCRL-ADFC or all)")
+    table = {"nominal": ["nominal"], "1": ["case1"], "2": ["case2"], "3": ["case3"],
+             "all": ["nominal", "case1", "case2", "case3"]}
+    if args.case not in table:
+        raise UsageError(f"unknown case '{args.case}' (nominal, 1, 2, 3 or all)")
+    cases = list(table[args.case])
+    if args.dste:
+        cases += ["dste_a", "dste_b"]
+    return strategies, cases
+
+
+def _check_numbers(args):
+    if not args.jset > 0:
+        raise UsageError(f"--jset must be positive (got {args.jset:g})")
+    if not args.arms_window > 0:
+        raise UsageError(f"--arms-window must be positive (got {args.arms_window:g})")
+    if args.start is not None and args.stop is not None and args.stop <= args.start:
+        raise UsageError("--stop must be after --start")
+
+
+def _compiled(model):
+    from pshev_dsl import api
+
+    return api.load(model).compiled()
+
+
+def _checks(runs) -> dict:
+    """The observer check (Fig 16) and the jerk spectrum (Fig 25) where the runs allow."""
+    from compiler.mt import cases as C
+    from compiler.mt.metrics import firing_frequency, observer_check, spectrum
+
+    out = {}
+    for r in runs:
+        res = r.result
+        if r.spec.case.name.startswith("dste"):
+            chk = observer_check(res.time, res["dccs.dste.T_S_hat"], 4.044 * res["plant.tau_TI"],
+                                 C.T_MT)
+            r.extra["dste"] = chk
+            out[r.spec.label] = {"dste_max_error": chk.max_error, "max_torque": chk.max_torque,
+                                 "share": chk.share}
+        if r.spec.case.name == "nominal" and res.time[0] <= C.SPECTRUM_WINDOW[0] \
+                and res.time[-1] >= C.SPECTRUM_WINDOW[1]:
+            sp = spectrum(res.time, res["plant.jerk"], *C.SPECTRUM_WINDOW)
+            fire = firing_frequency(res.time, res["plant.w_eng"], *C.SPECTRUM_WINDOW)
+            out.setdefault(r.spec.label, {}).update(
+                {"spectrum_peak": sp.peak_frequency, "firing_frequency": fire})
+    return out
+
+
+def _check_lines(checks):
+    lines = []
+    for label, c in checks.items():
+        if "spectrum_peak" in c:
+            lines.append(f"{label}: jerk spectrum 4.1-4.3 s peaks at {c['spectrum_peak']:.1f} Hz; "
+                         f"firing frequency (2 per revolution) {c['firing_frequency']:.1f} Hz "
+                         "(paper, Fig 25: 40 Hz)")
+        if "share" in c:
+            lines.append(f"{label}: DSTE max error {c['dste_max_error']:.2f} N.m = "
+                         f"{100 * c['share']:.2f} % of the max drive-shaft torque "
+                         f"{c['max_torque']:.1f} N.m (paper: under 3 %)")
+    return lines
+
+
+def _speed_line(runs, C, study):
+    parts = []
+    for case in dict.fromkeys(r.spec.case.name for r in runs):
+        sel = [r for r in runs if r.spec.case.name == case]
+        wall = sum(r.wall for r in sel)
+        parts.append(f"{case}: {len(sel)} run(s) of {sel[0].simulated:.2f} s in {wall:.1f} s "
+                     f"({study.realtime_factor(sel):.2f}x real time)")
+    return "speed: " + "; ".join(parts)
+
+
+def _figures(runs, out):
+    from compiler.mt import figures as F
+
+    paths = []
+    nominal = {r.spec.strategy: r for r in runs if r.spec.case.name == "nominal"}
+    if 1 in nominal:
+        paths.append(F.fig17_power_sources(nominal[1], out))
+    if 2 in nominal:
+        paths += F.fig18_19_tcrl_bounds(nominal[2], out)
+    if nominal:
+        paths += F.fig20_21_commands(runs, out)
+    if 3 in nominal:
+        paths.append(F.fig22_adfc(nominal[3], out))
+    if nominal:
+        paths.append(F.fig23_jerk(runs, out))
+        paths.append(F.fig24_arms(runs, out))
+        if runs[0].result.time[0] <= 4.1 and runs[0].result.time[-1] >= 4.3:
+            paths.append(F.fig25_spectrum(runs, out))
+    if any(r.spec.case.name.startswith("case") for r in runs):
+        paths.append(F.fig26_robustness(runs, out))
+    if any(r.spec.case.name.startswith("dste") for r in runs):
+        paths.append(F.fig16_dste(runs, out))
+    if len(nominal) == 3:
+        paths.append(F.summary(runs, out))
+    return paths
