@@ -17,6 +17,7 @@ remain when the knowns are not enough, the relation among the knowns when they a
 """
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections import deque
 from dataclasses import dataclass, field
@@ -29,7 +30,7 @@ from compiler.symbolic.linear import LinearSystem, Outcome
 from compiler.symbolic.names import (NameResolver, parse_request_expression, split_order,
                                      symbol_at)
 from compiler.symbolic.reduce import Residual, canonical, reduce_residuals
-from pshev_dsl.diagnostics import PshevError, StructureError, UsageError
+from pshev_dsl.diagnostics import PshevError, UsageError
 
 VARYING_KINDS = ("continuous", "input")
 PARAMETER_KINDS = ("parameter", "constant")
@@ -126,7 +127,7 @@ class ModelView:
         out = []
         for k, eq in enumerate(self.dae.equations):
             r = exact_numbers(sympy.sympify(eq.residual).xreplace(self.alias))
-            out.append(Residual(canonical(sympy.expand(r), self.varying), frozenset([k])))
+            out.append(Residual(canonical(sympy.expand(r), self.varying), frozenset([(k, 0)])))
         return out
 
 
@@ -324,8 +325,20 @@ class Search:
         _check_relations(out, self.knowns)
         if out.value is not None:
             return out, top
-        natural = max(self.levels()[0], top - 1)  # the highest order in the request
-        return self.attempt(natural, keep=self.report_score), None
+        return self.report(), None
+
+    def report(self) -> Outcome:
+        """The failure to show: at the level with the fewest unknowns left over that are not
+        the target's own variables (the target itself left free says nothing)."""
+        best, best_key = None, None
+        for level in self.levels():
+            out = self.attempt(level, keep=self.report_score)
+            free = [s for s in out.free if split_order(s.name)[0] not in self.target_bases]
+            out = Outcome(out.value, tuple(free), out.nonlinear, out.relations, out.used)
+            key = (not (free or out.nonlinear), len(free), -level)
+            if best_key is None or key < best_key:
+                best, best_key = out, key
+        return best
 
 
 _ROUGH = (sympy.Min, sympy.Max, sympy.Abs, sympy.sign, sympy.Piecewise, sympy.floor,
@@ -394,6 +407,22 @@ def derive(dae, target: str, knowns: Sequence[str], solve_for: Optional[str] = N
                       params, used, level, time.perf_counter() - t0)
 
 
+def solve_for(d: Derivation, known, given="j_set") -> Derivation:
+    """`d` solved for one of its knowns at target = `given` (a name, number or sympy
+    expression), without deriving again; `known` is the known's symbol or name."""
+    names = {k.name: k for k in d.knowns}
+    sym = names.get(known if isinstance(known, str) else known.name)
+    if sym is None:
+        raise UsageError(f"'{known}' is not one of the knowns ({', '.join(names)})")
+    value = sympy.Symbol(given) if isinstance(given, str) and given.isidentifier() \
+        else sympy.sympify(given)
+    solved = solve_linear(d.expression, value, sym, d.knowns)
+    symbols = dict(d.symbols)
+    for s in value.free_symbols:
+        symbols.setdefault(s, ("given", s.name))
+    return dataclasses.replace(d, solve_for=sym, given=value, solved=solved, symbols=symbols)
+
+
 def _not_expressible(request: Request, outcome: Outcome) -> DerivationError:
     given = ", ".join(request.known_texts) or "none"
     head = f"'{request.target_text}' cannot be expressed in the knowns ({given}): "
@@ -405,8 +434,11 @@ def _not_expressible(request: Request, outcome: Outcome) -> DerivationError:
         msg = head + f"{need}, for example {', '.join(free[:6])}"
         if nonlinear:
             msg += f"; it also depends on {', '.join(nonlinear[:6])} through nonlinear terms"
+    elif nonlinear:
+        msg = head + f"it still depends on {', '.join(nonlinear[:8])}"
     else:
-        msg = head + f"it still depends on {', '.join(nonlinear[:8]) or 'unknowns'}"
+        msg = head + ("no equation of the model relates it to them (up to the orders "
+                      "asked for)")
     return DerivationError(msg + " (add them to --known, or quantities that determine them)")
 
 
@@ -456,10 +488,11 @@ def _symbol_roles(view, request, result, expression) -> dict:
 
 
 def _equations_used(dae, residuals, keys) -> tuple:
+    """(text, component, times differentiated) of each model equation in the result."""
     deepest: dict = {}
     for rid, d in keys:
-        for src in residuals[rid].sources:
-            deepest[src] = max(deepest.get(src, 0), d)
+        for src, k in residuals[rid].sources:
+            deepest[src] = max(deepest.get(src, 0), d + k)
     out = []
     for src in sorted(deepest):
         eq = dae.equations[src]
@@ -467,4 +500,4 @@ def _equations_used(dae, residuals, keys) -> tuple:
     return tuple(out)
 
 
-__all__ = ["derive", "Derivation", "DerivationError", "tidy", "solve_linear", "StructureError"]
+__all__ = ["derive", "solve_for", "Derivation", "DerivationError", "tidy", "solve_linear"]

@@ -27,10 +27,15 @@ from compiler.symbolic.names import split_order, symbol_at
 
 @dataclass(frozen=True)
 class Residual:
-    """`expr == 0`, a combination of the model equations whose indices are in `sources`."""
+    """`expr == 0`, a combination of model equations: `sources` holds (index, times
+    differentiated) pairs of the model equations it was combined from."""
 
     expr: sympy.Expr
     sources: frozenset
+
+
+def shifted_sources(sources: frozenset, by: int) -> frozenset:
+    return frozenset((i, k + by) for i, k in sources)
 
 
 @dataclass(frozen=True)
@@ -124,12 +129,14 @@ class Reducer:
         for other in sorted(self.occ.get(base, ())):
             res = self.eqs[other]
             table = {}
-            for k in sorted(self.orders[other][base]):
+            orders = sorted(self.orders[other][base])
+            for k in orders:
                 if k not in derivs:
                     derivs[k] = self.ddt.nth(value, k)
                 table[symbol_at(base, k)] = derivs[k]
             expr = canonical(sympy.expand(res.expr.xreplace(table)), self.ddt.varying)
-            self._store(other, Residual(expr, res.sources | pivot.sources))
+            used = shifted_sources(pivot.sources, orders[-1])
+            self._store(other, Residual(expr, res.sources | used))
             if expr == 0:
                 self._forget(other)
 
