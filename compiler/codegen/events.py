@@ -51,6 +51,13 @@ class EventLayout:
     action_spans: tuple = ()
     reinit_states: tuple = ()  # state names that some reinit() sets
     reads: tuple = ()  # ((slot, slots of the discrete variables its equation reads), ...)
+    # For short event iterations (compiler/runtime/hybrid.py): a pass whose changes touch none
+    # of `sensitive` is consistent at once; pre values outside `pre_readers` need no pass.
+    sensitive: tuple = ()  # slots that relations, when-conditions or the event code's
+    #                        continuous reads depend on (directly or through the blocks)
+    pre_readers: tuple = ()  # pre slots read by discrete equations, conditions, relations or
+    #                          the continuous part
+    acyclic: bool = True  # the discrete equations and when-clauses sort without a cycle
 
 
 def is_hybrid(dae) -> bool:
@@ -155,7 +162,43 @@ class EventCode:
             reinit_states=tuple(sorted({a[1].name for c in dae.when_clauses
                                         for _, acts in c.branches for a in acts
                                         if a[0] == "reinit"})),
-            reads=self.reads())
+            reads=self.reads(), **self.sensitivity())
+
+    def sensitivity(self) -> dict:
+        """The slots whose change needs another pass of the event iteration (see layout)."""
+        deps = self.known_dependencies()
+        slot = self.slot
+
+        def reach(exprs):
+            out = set()
+            for e in exprs:
+                for n in _names(e):
+                    out |= deps.get(n, {n})
+            return {slot[n] for n in out if n in slot}
+
+        relations = reach(r.expr for r in self.dae.relations)
+        conditions = reach(c for cl in self.dae.when_clauses for c, _ in cl.branches)
+        event_code = reach(e for u in self.sorted_units() for e in _unit_exprs(u)
+                           if not _names(e) <= slot.keys() | set(self.knowns) | {TIME_NAME})
+        equations = reach(expr for _, expr, _ in self.dae.discrete_equations)
+        bound = {slot[n] for n in self.bound_names()}
+        pre = {s for n, s in slot.items() if n.startswith("pre(")}
+        readers = pre & (relations | conditions | event_code | equations | bound)
+        return dict(sensitive=tuple(sorted(relations | conditions | event_code)),
+                    pre_readers=tuple(sorted(readers)), acyclic=self.acyclic)
+
+    def known_dependencies(self) -> dict:
+        """For each value the blocks compute: the knowns it depends on (through the steps)."""
+        from compiler.codegen.lower import defines, uses
+
+        deps: dict = {}
+        for item in [*self.prog.bind_steps, *self.prog.steps]:
+            d = set()
+            for n in uses(item):
+                d |= deps.get(n, {n})
+            for t in defines(item):
+                deps[t] = d
+        return deps
 
     def reads(self) -> tuple:
         """For each discrete variable defined by an equation or a when-clause, the discrete
@@ -320,9 +363,11 @@ class EventCode:
         targets = [set(_unit_targets(u)) for u in units]
         reads = [set().union(*(_names(e) for e in _unit_exprs(u))) for u in units]
         order, pending = [], list(range(len(units)))
+        self.acyclic = True
         while pending:
             ready = [i for i in pending
                      if not any(reads[i] & targets[j] for j in pending if j != i)]
+            self.acyclic &= bool(ready)
             pick = ready[0] if ready else pending[0]
             order.append(pick)
             pending.remove(pick)

@@ -75,6 +75,10 @@ class Hybrid(Events):
         self.record_events = False
         self.history: list = []
         self.initializing = False
+        self.sensitive = frozenset(L.sensitive)
+        self.pre_readers = frozenset(L.pre_readers)
+        self.acyclic = L.acyclic
+        self.relation_set = frozenset(self.slots)
         self.output_names = tuple(compiled.output_names) + tuple(L.discrete_names)
         self._discrete_slots = list(L.discrete_slots)
         self._checks = bool(L.assertion_messages)
@@ -158,8 +162,9 @@ class Hybrid(Events):
         hybrid = self.layout.hybrid_slots
         for it in range(MAX_ITERATIONS):
             changes, r, m = self.one_pass(t, x, time_event)
-            if not changes:
-                return r, m, it + 1
+            if not changes or (self.acyclic and self.sensitive.isdisjoint(
+                    s for s in changes if s not in self.relation_set)):
+                return r, m, it + 1  # (a pass in sorted order feeds nothing back: done)
             self.track(changes)
             state = tuple(d[s] for s in hybrid)
             if state in seen:  # the fixed-point iteration cycles: search the configurations
@@ -232,9 +237,9 @@ class Hybrid(Events):
             moved = [p for p, v in L.pre_pairs if d[p] != d[v]]
             for p, v in L.pre_pairs:
                 d[p] = d[v]
-            cond_moved = self.cond != self.cond_pre
             self.cond_pre = self.cond
-            if not (moved or cond_moved or r):
+            if not r and self.pre_readers.isdisjoint(moved):
+                self.refresh()
                 self.check(t, x)
                 return x
             self.refresh()
@@ -401,7 +406,7 @@ class HybridIntegration(Integration):
     """Integration with sample clocks, reinit, terminate(), terminal() and event points."""
 
     def segments(self, x, times, values) -> None:
-        ev, stop = self.events, self.opts["stop"]
+        ev, stop, nt = self.events, self.opts["stop"], len(times)
         t, k = self.opts["start"], 1
         solver, resume = None, False
         while t < stop and ev.terminated is None:
@@ -415,10 +420,12 @@ class HybridIntegration(Integration):
                 if solver is not None:
                     self.count(solver)
                 solver = self.fresh(t, x, t_end, solver)
-            k, t, x, state_event = self.advance(solver, times, values, k)
-            self.flush(values)
+            # an output point at a time event is recorded after the event (after_event)
+            upto = int(np.searchsorted(times, t_end, side="left")) if t_end == t_event else nt
+            k, t, x, state_event = self.advance(solver, times[:upto], values, k)
             if not state_event and t_end < t_event:
                 break  # the stop time, no event there
+            self.flush(values)  # the segment's points, with its discrete values
             binds, before = ev.binds, self.snapshot(t, x)
             if state_event:
                 x_new = ev.settle(t, x)
@@ -426,10 +433,11 @@ class HybridIntegration(Integration):
                 ev.time_events += 1
                 x_new = ev.time_event(t, x)
             jumped = not np.array_equal(x_new, x)
-            self.after_event(t, x_new, times, values, k, before)
+            k = self.after_event(t, x_new, times, values, k, before)
             resume = not state_event and not jumped and (
                 ev.binds == binds or self.opts["method"] in ONE_STEP)
             x = x_new
+        self.flush(values)
         if solver is not None:
             self.count(solver)
         self.finish(t, x, times, values, k)
@@ -437,14 +445,18 @@ class HybridIntegration(Integration):
     def snapshot(self, t, x):
         return self.events.fns["outputs"](t, x) if self.events.record_events else None
 
-    def after_event(self, t, x, times, values, k, before) -> None:
-        """An output point at the event time shows the values after the event."""
+    def after_event(self, t, x, times, values, k, before) -> int:
+        """An output point at the event time shows the values after the event (it is
+        evaluated with the next segment's points: the discrete values hold until then)."""
         ev = self.events
-        if k > 0 and times[k - 1] == t:
+        if k > 0 and times[k - 1] == t:  # a state event exactly at an output point
             self.output(times[k - 1:k], np.asarray(x, dtype=float)[None, :], values, k - 1)
-            self.flush(values)
+        elif k < len(times) and times[k] == t:
+            self.output(times[k:k + 1], np.asarray(x, dtype=float)[None, :], values, k)
+            k += 1
         if before is not None:
             ev.event_rows.append((t, before, ev.fns["outputs"](t, x)))
+        return k
 
     def finish(self, t, x, times, values, k) -> None:
         """terminal() at the end; a terminate() ends the result at its time."""
@@ -499,9 +511,7 @@ class HybridIntegration(Integration):
             ev.time_events += 1
             before = self.snapshot(te, x)
             ev.time_event(te, x)
-            if k < nt and times[k] == te:
-                k += 1
-            self.after_event(te, x, times, values, k, before)
+            k = self.after_event(te, x, times, values, k, before)
         self.finish(float(times[min(k, nt) - 1]), x, times, values, k)
 
     def resume(self, solver, t_bound: float) -> None:
