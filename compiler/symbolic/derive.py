@@ -214,6 +214,11 @@ class Search:
         self.top = [max((max(ks) for ks in o.values()), default=0) for o in self.orders]
         self.rough = [_nonsmooth_bases(r.expr, view.varying) for r in residuals]
         self.target_bases = {split_order(s.name)[0] for s in request.target.free_symbols}
+        self.protected_order: dict = {}  # base -> lowest order of it in the request
+        for s in list(request.knowns) + [t for t in request.target.free_symbols
+                                         if view.varying(t)]:
+            b, k = split_order(s.name)
+            self.protected_order[b] = min(self.protected_order.get(b, k), k)
         for orders in self.orders:  # a = R*der(der(phi)): phi is the target too, for messages
             if len(orders) == 2 and set(orders) & self.target_bases:
                 self.target_bases |= set(orders)
@@ -235,7 +240,8 @@ class Search:
         differentiated k - j times if that stays within `level`. The unknowns of a chosen
         instance become needed in turn; with `leading`, only each base's highest order there
         (lower orders are coefficients that cancel in the combination, as the spring and
-        damper terms do); with `prune`, never the variables of the knowns and the target;
+        damper terms do); with `prune`, not the variables of the knowns and the target below
+        their orders in the request (state-like terms, whose own equations do not help);
         with `smooth`, not through a residual that holds the variable only inside min, max,
         abs or if-expressions (limiters, whose derivatives are piecewise and rarely help).
         """
@@ -254,7 +260,8 @@ class Search:
                     for t in self._followed(self.instance(rid, d), leading):
                         if t in seen or not self.unknown(t):
                             continue
-                        if prune and split_order(t.name)[0] in self.protected:
+                        tb, tk = split_order(t.name)
+                        if prune and tk < self.protected_order.get(tb, -1):
                             continue
                         seen.add(t)
                         needed.append(t)
@@ -301,13 +308,13 @@ class Search:
         orders = [split_order(s.name)[1] for s in self.request.target.free_symbols
                   if self.view.varying(s)] + [split_order(k.name)[1] for k in self.knowns]
         low = max(1, min(orders, default=1))
-        return range(low, max(orders, default=1) + 2)
+        return range(low, max(orders, default=1) + 1)
 
     def run(self):
         """(outcome, level) of the first level that determines the target, else
         (the failure of the narrowest search at the top level, None).
 
-        Levels run from the lowest order in the request to one above the highest, with the
+        Levels run from the lowest order in the request to the highest, with the
         narrow search (leading orders, stopping at the knowns); at the top level the search
         that follows every order comes as a fallback. Limiter equations (a variable only inside
         min/max/abs/if) are never differentiated for that variable.
