@@ -89,11 +89,11 @@ def bench_drivetrain(methods, repeat):
     model.compiled()
     rows = []
     for method in methods:
-        res, ours = best(lambda: model.simulate(method=method, progress=False), repeat)
+        (res, ours), ((w_hand, steps, nfev, samples), hand), (_, ivp) = interleaved(
+            [lambda: model.simulate(method=method, progress=False),
+             lambda: drivetrain_by_hand(method, 1e-6),
+             lambda: drivetrain_by_hand(method, 1e-6, use_solve_ivp=True)], repeat)
         st = res.stats
-        (w_hand, steps, nfev, samples), hand = best(
-            lambda: drivetrain_by_hand(method, 1e-6), repeat)
-        _, ivp = best(lambda: drivetrain_by_hand(method, 1e-6, use_solve_ivp=True), 1)
         rows.append((method, ours, st.steps, st.rhs_calls, st.time_events + 1, hand, steps,
                      nfev, samples, ivp, abs(res["load.w"][-1] - w_hand)))
     print(f"SampledDrivetrain: 1 ms PI on a drivetrain, {P['stop']:g} s simulated")
@@ -233,25 +233,27 @@ def bench_coupled_clutches(methods, repeat):
     print(f"{'method':7} {'ours s':>7} {'steps':>6} {'rhs':>6} {'events':>6} | {'hand s':>7} "
           f"{'steps':>6} {'rhs':>6} {'events':>6} | {'ratio':>5} | {'|dJ1.w| end':>10}")
     for method in methods:
-        res, ours = best(lambda: model.simulate(method=method, progress=False,
-                                                interval=5e-4), repeat)
+        (res, ours), ((y, steps, nfev, events), hand) = interleaved(
+            [lambda: model.simulate(method=method, progress=False, interval=5e-4),
+             lambda: coupled_clutches_by_hand(method, 1e-6)], repeat)
         st = res.stats
-        (y, steps, nfev, events), hand = best(lambda: coupled_clutches_by_hand(method, 1e-6),
-                                              repeat)
         print(f"{method:7} {ours:7.3f} {st.steps:6d} {st.rhs_calls:6d} "
               f"{st.state_events + st.time_events:6d} | {hand:7.3f} {steps:6d} {nfev:6d} "
               f"{events:6d} | {ours / hand:5.2f} | {abs(res['J1.w'][-1] - y[4]):10.1e}")
 
 
 # ------------------------------------------------------------------ helpers
-def best(run, repeat):
-    """(result of the last run, best wall time)."""
-    times, out = [], None
+def interleaved(runs, repeat):
+    """[(result of the last run, best wall time), ...]: the runs take turns, so that a
+    change of the machine's load during the benchmark affects all of them alike."""
+    best = [math.inf] * len(runs)
+    out = [None] * len(runs)
     for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = run()
-        times.append(time.perf_counter() - t0)
-    return out, min(times)
+        for i, run in enumerate(runs):
+            t0 = time.perf_counter()
+            out[i] = run()
+            best[i] = min(best[i], time.perf_counter() - t0)
+    return list(zip(out, best))
 
 
 def main(argv=None):

@@ -30,13 +30,14 @@ are restarted with the last step size as their first step.
 from __future__ import annotations
 
 import math
+import time as _time
 
 import numpy as np
 
 from pshev_dsl.diagnostics import SimulationError, Span
 from compiler.runtime.events import Events
 from compiler.runtime.initialization import initialize
-from compiler.runtime.simulation import Integration
+from compiler.runtime.simulation import Integration, record
 
 MAX_ITERATIONS = 50
 MAX_INIT_ITERATIONS = 20
@@ -75,6 +76,7 @@ class Hybrid(Events):
         self.record_events = False
         self.history: list = []
         self.initializing = False
+        self.jumped = False
         self.sensitive = frozenset(L.sensitive)
         self.pre_readers = frozenset(L.pre_readers)
         self.acyclic = L.acyclic
@@ -229,10 +231,12 @@ class Hybrid(Events):
         self.begin(t, x)
         d, L = self.knowns, self.layout
         self.history = []
+        self.jumped = False
         for _ in range(MAX_ITERATIONS):
             r, m, _ = self.consistent(t, x, time_event)
             self.actions(t, m)
             for i, value in r:
+                self.jumped |= x[i] != value
                 x[i] = value
             moved = [p for p, v in L.pre_pairs if d[p] != d[v]]
             for p, v in L.pre_pairs:
@@ -406,6 +410,7 @@ class HybridIntegration(Integration):
     """Integration with sample clocks, reinit, terminate(), terminal() and event points."""
 
     def segments(self, x, times, values) -> None:
+        self.lsoda_counts = [0, 0]  # Jacobians and LUs of in-place LSODA restarts
         ev, stop, nt = self.events, self.opts["stop"], len(times)
         t, k = self.opts["start"], 1
         solver, resume = None, False
@@ -416,7 +421,7 @@ class HybridIntegration(Integration):
             t_end = min(stop, t_event)
             if resume:
                 self.resume(solver, t_end)
-            else:
+            elif not self.restart(solver, t, x, t_end):
                 if solver is not None:
                     self.count(solver)
                 solver = self.fresh(t, x, t_end, solver)
@@ -432,9 +437,8 @@ class HybridIntegration(Integration):
             else:
                 ev.time_events += 1
                 x_new = ev.time_event(t, x)
-            jumped = not np.array_equal(x_new, x)
             k = self.after_event(t, x_new, times, values, k, before)
-            resume = not state_event and not jumped and (
+            resume = not state_event and not ev.jumped and (
                 ev.binds == binds or self.opts["method"] in ONE_STEP)
             x = x_new
         self.flush(values)
@@ -452,7 +456,9 @@ class HybridIntegration(Integration):
         if k > 0 and times[k - 1] == t:  # a state event exactly at an output point
             self.output(times[k - 1:k], np.asarray(x, dtype=float)[None, :], values, k - 1)
         elif k < len(times) and times[k] == t:
-            self.output(times[k:k + 1], np.asarray(x, dtype=float)[None, :], values, k)
+            t0 = _time.perf_counter()
+            record(ev.fns["outputs"], times[k:k + 1], (x,), values, k)
+            self.output_wall += _time.perf_counter() - t0
             k += 1
         if before is not None:
             ev.event_rows.append((t, before, ev.fns["outputs"](t, x)))
@@ -524,6 +530,60 @@ class HybridIntegration(Integration):
             lsoda._integrator.call_args[4] = lsoda._integrator.rwork
         if hasattr(solver, "f"):
             solver.f = solver.fun(solver.t, solver.y)
+
+    def jacobian(self, method, t0, x0):
+        """As Integration.jacobian, built once: the generated Jacobian is called through the
+        events' proxy (always the current binding); a constant one is re-evaluated only
+        after a rebind. Samples restart multistep solvers often."""
+        ev = self.events
+        key = ev.binds if self.c.jac_constant else None
+        cache = getattr(self, "_jac_cache", None)
+        if cache is None or cache[0] != (method, key):
+            self._jac_cache = cache = ((method, key), super().jacobian(method, t0, x0))
+        return cache[1]
+
+    def solver(self, t0, x0, t_bound, first_step=None):
+        """As Integration.solver, with the options prepared once (a scalar absolute
+        tolerance when all states share their nominal value: scipy checks it faster)."""
+        import scipy.integrate
+
+        method, tol = self.opts["method"], self.opts["tolerance"]
+        nominals = set(self.c.state_nominals)
+        kwargs = dict(rtol=tol, atol=tol * nominals.pop() if len(nominals) == 1 else
+                      tol * np.asarray(self.c.state_nominals))
+        if first_step:
+            kwargs["first_step"] = first_step
+        if method in ("BDF", "Radau", "LSODA") and self.c.has_jacobian:
+            kwargs["jac"] = self.jacobian(method, t0, x0)
+        try:
+            return getattr(scipy.integrate, method)(self.events.fns["rhs"], t0,
+                                                    np.array(x0, dtype=float), t_bound, **kwargs)
+        except (ArithmeticError, ValueError) as e:
+            raise SimulationError(f"evaluating the model failed at time {t0:.10g}: {e}") from None
+
+    def restart(self, solver, t, x, t_bound) -> bool:
+        """Restart an LSODA solver in place (the Fortran state is reset as for a new one,
+        without building the scipy objects again); False when not possible."""
+        ls = getattr(solver, "_lsoda_solver", None)
+        if ls is None or not t_bound > t:
+            return False
+        integ, h = ls._integrator, solver.step_size
+        self.lsoda_counts[0] += int(solver.njev)
+        self.lsoda_counts[1] += int(solver.nlu)
+        integ.first_step = min(h, t_bound - t) if h else 0.0
+        ls.set_initial_value(np.array(x, dtype=float), t)
+        integ.rwork[0] = t_bound
+        integ.call_args[4] = integ.rwork
+        solver.t, solver.y, solver.t_old = t, np.array(x, dtype=float), None
+        solver.t_bound, solver.status = t_bound, "running"
+        solver.njev = solver.nlu = 0
+        return True
+
+    def count(self, solver) -> None:
+        super().count(solver)
+        self.stats.jac_calls += self.lsoda_counts[0]
+        self.stats.lu_decompositions += self.lsoda_counts[1]
+        self.lsoda_counts = [0, 0]
 
     def fresh(self, t, x, t_bound, old):
         """A new solver; after an event it starts with the last step size."""
