@@ -126,3 +126,18 @@ def test_csv_has_discrete_columns_as_0_1_and_optional_event_points(tmp_path):
     assert (data["falls"][rows[0]], data["falls"][rows[1]]) == (0.0, 1.0)
     plain = simulate("EdgeCounter")
     assert len(plain.time) == len(res.time) - 8  # four events, two rows each
+
+
+def test_reinit_of_a_non_state_is_refused_with_its_name():
+    from pshev_dsl import api
+    from pshev_dsl.diagnostics import PshevError
+
+    with pytest.raises(PshevError) as info:
+        api.load(MODELS, model="ReinitAlgebraic").compiled(use_cache=False)
+    assert "reinit(y" in str(info.value) and "not a state" in str(info.value)
+
+
+def test_model_without_states_runs_its_clock():
+    res = simulate("SampledCounterNoStates", interval=0.125)
+    assert res["n"].tolist() == [1, 1, 2, 2, 3, 3, 4, 4, 5]  # samples at 0, 0.25, ..., 1
+    assert res["odd"].tolist() == [1, 1, 0, 0, 1, 1, 0, 0, 1]
