@@ -141,3 +141,8 @@ def test_model_without_states_runs_its_clock():
     res = simulate("SampledCounterNoStates", interval=0.125)
     assert res["n"].tolist() == [1, 1, 2, 2, 3, 3, 4, 4, 5]  # samples at 0, 0.25, ..., 1
     assert res["odd"].tolist() == [1, 1, 0, 0, 1, 1, 0, 0, 1]
+
+
+def test_when_terminal_acts_at_the_stop_time():
+    res = simulate("Clock", interval=0.1)
+    assert res["atEnd"][-1] == 1 and np.all(res["atEnd"][:-1] == 0)

@@ -468,7 +468,12 @@ class HybridIntegration(Integration):
         """terminal() at the end; a terminate() ends the result at its time."""
         ev = self.events
         if ev.terminated is None:
-            ev.terminal(t, x)
+            if ev.layout.terminal_slot >= 0 and len(times) and times[-1] == t:
+                before = self.snapshot(t, x)
+                x = ev.terminal(t, x)  # the last point shows what `when terminal()` did
+                record(ev.fns["outputs"], times[-1:], (x,), values, len(times) - 1)
+                if before is not None:
+                    ev.event_rows.append((t, before, ev.fns["outputs"](t, x)))
             return
         self.end = (k, t, ev.fns["outputs"](t, x))
 
