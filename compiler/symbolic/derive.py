@@ -233,24 +233,24 @@ class Search:
             self.instances[key] = base
         return self.instances[key]
 
-    def select(self, level: int, prune: bool, leading: bool, smooth: bool) -> list:
+    def select(self, level: int, leading: bool) -> list:
         """The instances (residual, times differentiated) reachable from the target's unknowns.
 
         A needed unknown x^(k) brings in every residual with x at some order j <= k,
         differentiated k - j times if that stays within `level`. The unknowns of a chosen
         instance become needed in turn; with `leading`, only each base's highest order there
         (lower orders are coefficients that cancel in the combination, as the spring and
-        damper terms do); with `prune`, not the variables of the knowns and the target below
-        their orders in the request (state-like terms, whose own equations do not help);
-        with `smooth`, not through a residual that holds the variable only inside min, max,
-        abs or if-expressions (limiters, whose derivatives are piecewise and rarely help).
+        damper terms do). Never followed: the variables of the knowns and the target below
+        their orders in the request (state-like terms, whose own equations do not help), and
+        a variable into a residual that holds it only inside min, max, abs or if-expressions
+        (limiters, whose derivatives are piecewise and do not help either).
         """
         seeds = [s for s in self.request.target.free_symbols if self.unknown(s)]
         needed, seen, chosen = deque(seeds), set(seeds), set()
         while needed:
             base, k = split_order(needed.popleft().name)
             for rid in sorted(self.occ.get(base, ())):
-                if smooth and base in self.rough[rid]:
+                if base in self.rough[rid]:
                     continue
                 for j in sorted(self.orders[rid][base]):
                     d = k - j
@@ -261,7 +261,7 @@ class Search:
                         if t in seen or not self.unknown(t):
                             continue
                         tb, tk = split_order(t.name)
-                        if prune and tk < self.protected_order.get(tb, -1):
+                        if tk < self.protected_order.get(tb, -1):
                             continue
                         seen.add(t)
                         needed.append(t)
@@ -277,9 +277,8 @@ class Search:
             top[b] = max(top.get(b, -1), k)
         return [symbol_at(b, k) for b, k in top.items()]
 
-    def attempt(self, level: int, prune: bool = True, leading: bool = True,
-                smooth: bool = True, keep=None) -> Outcome:
-        keys = self.select(level, prune, leading, smooth)
+    def attempt(self, level: int, leading: bool = True, keep=None) -> Outcome:
+        keys = self.select(level, leading)
         rows = [(key, self.instance(*key)) for key in keys]
         return LinearSystem(rows, self.request.target, self.unknown, keep or _keep_score,
                             self.knowns).solve()
@@ -312,12 +311,11 @@ class Search:
 
     def run(self):
         """(outcome, level) of the first level that determines the target, else
-        (the failure of the narrowest search at the top level, None).
+        (the failure to report, None).
 
-        Levels run from the lowest order in the request to the highest, with the
-        narrow search (leading orders, stopping at the knowns); at the top level the search
-        that follows every order comes as a fallback. Limiter equations (a variable only inside
-        min/max/abs/if) are never differentiated for that variable.
+        Levels run from the lowest order in the request to the highest, with the search that
+        follows leading orders; at the top level the search that follows every order comes
+        as a fallback.
         """
         self.check_known_relations()
         last = None

@@ -49,12 +49,6 @@ def shifted(sym: sympy.Symbol, by: int = 1) -> sympy.Symbol:
     return symbol_at(base, order + by)
 
 
-def pretty_name(sym: sympy.Symbol) -> str:
-    """'der3(ring.phi)' style for messages about high orders, else the plain name."""
-    base, order = split_order(sym.name)
-    return sym.name if order <= 2 else f"der{order}({base}) (= {sym.name})"
-
-
 # ------------------------------------------------------------------ request parsing
 _TOKEN = re.compile(r"""
     (?P<num>(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)
