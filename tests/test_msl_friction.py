@@ -21,6 +21,9 @@ def run(name):
 @pytest.fixture(scope="module", params=["Friction", "CoupledClutches"])
 def case(request):
     name = request.param
+    if not (MSL_REFERENCE / f"{name}.csv").exists():
+        pytest.skip(f"MSL reference data not found at {MSL_REFERENCE} (the shared/ folder "
+                    "beside the project)")
     ref = read_csv(MSL_REFERENCE / f"{name}.csv")
     return name, run(name), ref, read_signal_list(MSL_REFERENCE / f"{name}.signals.txt")
 
