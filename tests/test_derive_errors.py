@@ -134,3 +134,14 @@ def test_cli_pshev_output_and_file(tmp_path, capsys):
     text = out_file.read_text()
     assert text.startswith('function jerkA "der(MG2.tau) at der(vehicle.a) = j_set')
     assert "input Real j_set" in text and "output Real der_MG2_tau" in text
+
+
+def test_signal_sources_are_not_knowledge():
+    """A known that a source of the model gives as a function of time is an exogenous signal
+    (no ambiguity); a law that would need the source's formula (time) is refused."""
+    dae = api.load("PSHEV.Stages.ECVT").dae()
+    law = derive(dae, "der(engine.a)", ["der(T_Eng)", "der(T_c_axle)"]).expression
+    assert sympy.simplify(law - (sympy.Symbol("der(T_Eng)") - sympy.Symbol("der(T_c_axle)"))
+                          / sympy.Symbol("I_Eng")) == 0
+    with pytest.raises(DerivationError, match="time"):
+        derive(dae, "der(engine.a)", ["der(T_c_axle)"])

@@ -299,7 +299,8 @@ class Search:
             for d in range(0, self.levels()[-1] - self.top[rid] + 1):
                 inst = self.instance(rid, d)
                 syms = [s for s in inst.free_symbols if self.view.varying(s)]
-                if syms and all(s in self.knowns for s in syms):
+                if syms and all(s in self.knowns for s in syms) and not any(
+                        s.name == "time" for s in inst.free_symbols):
                     rels.append(inst)
         _check_relations(Outcome(None, (), (), tuple(rels)), self.knowns)
 
@@ -432,7 +433,8 @@ def _not_expressible(request: Request, outcome: Outcome) -> DerivationError:
     given = ", ".join(request.known_texts) or "none"
     head = f"'{request.target_text}' cannot be expressed in the knowns ({given}): "
     free = [s.name for s in outcome.free]
-    nonlinear = [s.name for s in outcome.nonlinear if s not in outcome.free]
+    nonlinear = [s.name if s.name != "time" else "time (the model's signal sources: add their "
+                 "outputs as knowns)" for s in outcome.nonlinear if s not in outcome.free]
     if free:
         need = ("one more known is needed" if len(free) == 1
                 else f"{len(free)} more knowns are needed")

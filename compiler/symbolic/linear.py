@@ -11,8 +11,10 @@ exactly with sympy.cancel) and records each row as a combination of the original
 large state-dependent constants b are combined once, at the end, for the target (and for the
 rows that lose all their columns). The target, a linear form over the same unknowns, is reduced
 by every pivot row; it is expressible in the knowns when no column is left in it and its
-constant holds no unknown. A row that loses all its columns and whose constant involves only
-knowns and parameters is a relation among the knowns: they are not independent.
+constant holds no unknown and no `time` (a law must not depend on the model's signal sources).
+A row that loses all its columns and whose constant involves only knowns and parameters is a
+relation among the knowns: they are not independent (a known that a source gives as a function
+of time is an exogenous signal, not a dependency).
 """
 from __future__ import annotations
 
@@ -201,12 +203,14 @@ class LinearSystem:
     def _outcome(self, target: _Row, emptied) -> Outcome:
         free = tuple(sorted(target.coefs, key=lambda s: s.name))
         value = self.poly.restore(self.constant(target.combo, self.target_split[1]))
-        nonlinear = tuple(sorted((s for s in value.free_symbols if self.is_unknown(s)),
+        nonlinear = tuple(sorted((s for s in value.free_symbols
+                                  if self.is_unknown(s) or s.name == "time"),
                                  key=lambda s: s.name))
         rels = []
         for row in emptied:
             rel = self.poly.restore(self.constant(row.combo))
-            if rel != 0 and not any(self.is_unknown(s) for s in rel.free_symbols):
+            if rel != 0 and not any(self.is_unknown(s) or s.name == "time"
+                                    for s in rel.free_symbols):
                 rels.append(rel)  # among knowns and parameters only: a dependency
         return Outcome(None if free or nonlinear else value, free, nonlinear, tuple(rels),
                        target.used)
