@@ -413,13 +413,15 @@ class HybridIntegration(Integration):
         self.lsoda_counts = [0, 0]  # Jacobians and LUs of in-place LSODA restarts
         ev, stop, nt = self.events, self.opts["stop"], len(times)
         t, k = self.opts["start"], 1
-        solver, resume = None, False
+        solver, resume, inside = None, False, None
         while t < stop and ev.terminated is None:
             t_event = ev.next_time_event(t)
             if abs(t_event - stop) <= 1e-12 * max(1.0, abs(stop)):
                 t_event = stop  # an event at the stop time is an event
             t_end = min(stop, t_event)
-            if resume:
+            if inside is not None:
+                pass  # continue the current step after a state event (see below)
+            elif resume:
                 self.resume(solver, t_end)
             elif not self.restart(solver, t, x, t_end):
                 if solver is not None:
@@ -427,7 +429,7 @@ class HybridIntegration(Integration):
                 solver = self.fresh(t, x, t_end, solver)
             # an output point at a time event is recorded after the event (after_event)
             upto = int(np.searchsorted(times, t_end, side="left")) if t_end == t_event else nt
-            k, t, x, state_event = self.advance(solver, times[:upto], values, k)
+            k, t, x, state_event = self.advance(solver, times[:upto], values, k, inside)
             if not state_event and t_end < t_event:
                 break  # the stop time, no event there
             self.flush(values)  # the segment's points, with its discrete values
@@ -438,13 +440,57 @@ class HybridIntegration(Integration):
                 ev.time_events += 1
                 x_new = ev.time_event(t, x)
             k = self.after_event(t, x_new, times, values, k, before)
+            unchanged = not ev.jumped and ev.binds == binds  # the same continuous problem
             resume = not state_event and not ev.jumped and (
-                ev.binds == binds or self.opts["method"] in ONE_STEP)
+                unchanged or self.opts["method"] in ONE_STEP)
+            # after a state event that changed nothing the integrator sees, the solver goes
+            # on from the end of its current step (no restart)
+            inside = t if state_event and unchanged and solver.t > t else None
             x = x_new
         self.flush(values)
         if solver is not None:
             self.count(solver)
         self.finish(t, x, times, values, k)
+
+    def advance(self, solver, times, values, k: int, inside=None):
+        """As Integration.advance; `inside`: the time of an event within the solver's last
+        step, after which that step's remainder is checked and recorded before stepping on."""
+        if inside is not None:
+            k, hit = self.step_part(solver, inside, times, values, k)
+            if hit is not None:
+                return (k, *hit, True)
+        while solver.status == "running":
+            try:
+                message = solver.step()
+            except (ArithmeticError, ValueError) as e:
+                raise SimulationError(f"evaluating the model failed after time "
+                                      f"{solver.t:.10g}: {e}") from None
+            if solver.status == "failed":
+                raise SimulationError(f"the integrator {self.opts['method']} failed at time "
+                                      f"{solver.t:.10g}: {message}")
+            self.stats.steps += 1
+            k, hit = self.step_part(solver, solver.t_old, times, values, k)
+            if hit is not None:
+                return (k, *hit, True)
+        return k, solver.t, np.array(solver.y, dtype=float), False
+
+    def step_part(self, solver, a, times, values, k):
+        """Events and output points of the solver's last step from time `a` on:
+        (k, (t, x) of the first state event or None)."""
+        ev, nt = self.events, len(times)
+        t, x, dense = solver.t, solver.y, None
+        crossed = ev.crossed(t, x)
+        if crossed:
+            dense = solver.dense_output()
+            t = ev.locate(dense, a, t, crossed)
+            x = dense(t)
+        if k < nt and times[k] <= t:
+            j = int(np.searchsorted(times, t, side="right"))
+            dense = dense or solver.dense_output()
+            self.output(times[k:j], dense(times[k:j]).T.reshape(j - k, -1), values, k)
+            k = j
+        self.progress.update(t)
+        return k, ((t, np.array(x, dtype=float)) if crossed else None)
 
     def snapshot(self, t, x):
         return self.events.fns["outputs"](t, x) if self.events.record_events else None
@@ -576,6 +622,8 @@ class HybridIntegration(Integration):
         self.lsoda_counts[0] += int(solver.njev)
         self.lsoda_counts[1] += int(solver.nlu)
         integ.first_step = min(h, t_bound - t) if h else 0.0
+        if ls.jac is not None:  # a constant Jacobian may depend on the discrete values
+            ls.jac = self.jacobian(self.opts["method"], t, x)
         ls.set_initial_value(np.array(x, dtype=float), t)
         integ.rwork[0] = t_bound
         integ.call_args[4] = integ.rwork
