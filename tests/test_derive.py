@@ -198,9 +198,10 @@ def test_generated_functions_parse_flatten_and_compute_the_law(jerk, tmp_path):
     assert res["y"][0] == pytest.approx(expected, rel=1e-12)
 
 
-def test_committed_stage_laws_are_current():
+def test_committed_stage_laws_are_current(jerk):
     """models/PSHEV/Stages/Laws.pshev is what `pshev derive --stage-laws` writes now."""
-    from pshev_dsl.commands.derive import stage_laws_text
     from helpers import PROJECT_ROOT
+    from pshev_dsl.commands.derive import STAGE_LAWS, stage_laws_text
+    assert all(kn == KNOWNS[stage] for stage, _, kn, _ in STAGE_LAWS)
     committed = (PROJECT_ROOT / "models" / "PSHEV" / "Stages" / "Laws.pshev").read_text()
-    assert committed == stage_laws_text()
+    assert committed == stage_laws_text(jerk)

@@ -35,11 +35,8 @@ def test_ambiguous_short_name_lists_the_candidates(daes):
 
 
 def test_short_name_that_is_unique_resolves(daes):
-    r = derive(daes["EVLocked"], "der(vehicle.a)", ["der(MG1.tau)", "der(MG2.tau)",
-                                                    "der(T_f)", D3.format("ring.phi")])
-    s = derive(daes["EVLocked"], "vehicle.jerk", ["der(MG1.tau)", "der(MG2.tau)", "der(T_f)",
-                                                  "der(der(der(ring.phi)))"])
-    assert sympy.simplify(r.expression - s.expression) == 0
+    r = derive(daes["EVLocked"], "jerk", LOCKED)
+    assert r.target == sympy.Symbol("vehicle.jerk")
 
 
 def test_target_not_expressible_names_the_missing_quantity(daes):

@@ -334,17 +334,16 @@ class Search:
         return self.report(), None
 
     def report(self) -> Outcome:
-        """The failure to show: at the level with the fewest unknowns left over that are not
-        the target's own variables (the target itself left free says nothing)."""
-        best, best_key = None, None
-        for level in self.levels():
+        """The failure to show: at the top level, or the highest level below it that leaves
+        unknowns other than the target's own variables (the target left free says nothing)."""
+        out = None
+        for level in reversed(self.levels()):
             out = self.attempt(level, keep=self.report_score)
             free = [s for s in out.free if split_order(s.name)[0] not in self.target_bases]
             out = Outcome(out.value, tuple(free), out.nonlinear, out.relations, out.used)
-            key = (not (free or out.nonlinear), len(free), -level)
-            if best_key is None or key < best_key:
-                best, best_key = out, key
-        return best
+            if free or out.nonlinear:
+                break
+        return out
 
 
 _ROUGH = (sympy.Min, sympy.Max, sympy.Abs, sympy.sign, sympy.Piecewise, sympy.floor,

@@ -103,11 +103,12 @@ def render(result, fmt: str, name: str | None = None) -> str:
     return formats.to_text(result)
 
 
-def stage_laws() -> list:
-    """[(function name, Derivation)] of STAGE_LAWS (one derivation per stage)."""
+def stage_laws(jerks: dict | None = None) -> list:
+    """[(function name, Derivation)] of STAGE_LAWS (one derivation per stage; `jerks` may
+    hold stage -> jerk Derivation already derived with the knowns of STAGE_LAWS)."""
     from compiler.symbolic import derive, solve_for
     from pshev_dsl import api
-    jerks, out = {}, []
+    jerks, out = dict(jerks or {}), []
     for stage, name, knowns, known in STAGE_LAWS:
         if stage not in jerks:
             jerks[stage] = derive(api.load(f"PSHEV.Stages.{stage}").dae(), JERK, knowns)
@@ -116,9 +117,9 @@ def stage_laws() -> list:
     return out
 
 
-def stage_laws_text() -> str:
+def stage_laws_text(jerks: dict | None = None) -> str:
     from compiler.symbolic.formats import pshev_package
-    return pshev_package("Laws", "PSHEV.Stages", stage_laws(),
+    return pshev_package("Laws", "PSHEV.Stages", stage_laws(jerks),
                          "Jerk laws and motor torque-rate limits of the mode-transition stages "
                          "(seed eq 20-32 as corrected in docs/derive.md), derived from "
                          "PSHEV.Stages by pshev derive")
