@@ -85,7 +85,7 @@ class Reducer:
     def _linear_value(self, expr, sym):
         """f with expr == 0 <=> sym == f, if expr is linear in sym with a parameter coefficient."""
         coef = differentiate(expr, sym.name)
-        if any(self.ddt.varying(s) for s in coef.free_symbols):
+        if any(self.ddt.varying(s) or s.name == "time" for s in coef.free_symbols):
             return None
         coef = sympy.expand(coef)
         if coef == 0:
@@ -103,11 +103,11 @@ class Reducer:
     def _candidate(self, rid: int, category: int):
         """(symbol, value) to substitute from equation `rid` in this category, or None."""
         orders = self.orders[rid]
+        if category == 0 and len(orders) != 2:
+            return None
         names = [b for b, ks in orders.items() if ks == {0} and b not in self.protected]
         for base in sorted(names, key=_elimination_preference):
             sym = symbol_at(base, 0)
-            if category == 0 and len(orders) != 2:
-                return None
             value = self._linear_value(self.eqs[rid].expr, sym)
             if value is None:
                 continue
