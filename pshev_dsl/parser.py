@@ -8,6 +8,8 @@ exception escapes from `parse_text` or `parse_file`.
 """
 from __future__ import annotations
 
+import dataclasses
+
 from dataclasses import replace
 from pathlib import Path
 
@@ -1015,6 +1017,11 @@ class _ToAst:
 
     def matrix(self, ch):
         return ast.MatrixLit(tuple(ch[1:-1]), span=self.span(ch))
+
+    def paren(self, ch):
+        """`(e)` is `e`, with a span that covers the parentheses too."""
+        inner = ch[1]
+        return dataclasses.replace(inner, span=self.span(ch)) if hasattr(inner, "span") else inner
 
     def expression_list(self, ch):
         return tuple(ch)

@@ -532,9 +532,8 @@ def test_unreadable_file_is_a_usage_error(tmp_path):
 
 
 # ------------------------------------------------------------------ speed
-def test_a_200_line_model_parses_quickly():
-    import time
-
+def test_a_200_line_model_parses_completely():
+    """(Its speed is measured in benchmarks/bench_compile.py, not timed here.)"""
     lines = ["model Chain"]
     lines += [f"  Inertia j{i}(J = {i + 1}, phi(start = 0, fixed = true)) \"inertia {i}\";"
               for i in range(60)]
@@ -544,11 +543,9 @@ def test_a_200_line_model_parses_quickly():
     lines += ["end Chain;"]
     text = "\n".join(lines)
     assert 195 <= len(lines) <= 205
-    parse_text(text)
-    t0 = time.perf_counter()
-    parse_text(text)
-    elapsed = time.perf_counter() - t0
-    assert elapsed < 0.25, f"parsing 200 lines took {elapsed:.3f} s"  # ~0.02 s measured
+    cls = parse_text(text).classes[0]
+    assert len(cls.elements) == 60 and len(cls.equations) == 59 + 79
+    assert sum(isinstance(e, ast.EqConnect) for e in cls.equations) == 59
 
 
 def test_a_string_running_over_lines_gets_a_note():

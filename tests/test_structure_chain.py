@@ -30,13 +30,11 @@ def chain_accelerations(phi: np.ndarray, t: float) -> np.ndarray:
     return a / J
 
 
-def test_chain_of_400_inertias_is_fast_and_right():
+def test_chain_of_400_inertias_is_right():
+    """(Its speed is measured in benchmarks/bench_compile.py and by the growth ratio below.)"""
     n = 400
     dae = chain(n, C, J)
-    start = time.perf_counter()
     cm = causalize(dae)
-    elapsed = time.perf_counter() - start
-    assert elapsed < 5.0, f"causalize took {elapsed:.2f} s"
     assert len(cm.states) == 2 * n and all(isinstance(b, Assign) for b in cm.blocks)
     assert len(dae.equations) - len(cm.blocks) == len(cm.aliases)  # one equation per alias
     rng = np.random.default_rng(400)

@@ -18,15 +18,22 @@ from .instance import Env, contents
 
 
 def source_text(span) -> str:
-    """The text a span covers (single line), for messages."""
+    """The text a span covers (joined into one line), for messages."""
     if span is None:
         return ""
-    line = source_line(span)
-    if line is None:
+    first = source_line(span)
+    if first is None:
         return ""
     if span.end_line == span.line and span.end_col > span.col:
-        return line[span.col - 1:span.end_col - 1].strip()
-    return line[span.col - 1:].strip().rstrip(";")
+        return first[span.col - 1:span.end_col - 1].strip()
+    if span.end_line > span.line:
+        from pshev_dsl.diagnostics import Span
+        parts = [first[span.col - 1:]]
+        for n in range(span.line + 1, span.end_line + 1):
+            line = source_line(Span(span.file, n, 1)) or ""
+            parts.append(line[:span.end_col - 1] if n == span.end_line else line)
+        return " ".join(p.strip() for p in parts).rstrip(";")
+    return first[span.col - 1:].strip().rstrip(";")
 
 
 class EquationBuilder:
@@ -137,7 +144,7 @@ class EquationBuilder:
             actions: list = []
             for e in body:
                 self._when_action(e, env, actions)
-            branches.append((_condition(self.ev(cond, env)), tuple(actions)))
+            branches.extend(_branches(self.ev(cond, env), tuple(actions)))
         self.whens.append(WhenClause(tuple(branches), eq.span))
 
     def _when_action(self, e, env, actions):
@@ -232,14 +239,16 @@ class EquationBuilder:
             actions = [("assign", k, v) for k, v in ex.values.items()]
             actions += [("reinit", k, v) for k, v in ex.reinits]
             actions += [("assert", c, m) for c, m, _ in ex.asserts]
-            branches.append((_condition(self.ev(cond, env)), tuple(actions)))
+            branches.extend(_branches(self.ev(cond, env), tuple(actions)))
         self.whens.append(WhenClause(tuple(branches), st.span))
 
 
-def _condition(c):
+def _branches(c, actions) -> list:
+    """`when {a, b} then ...` fires when any element becomes true: one branch per element,
+    each with the same actions (an elsewhen chain fires on the first element that rises)."""
     if is_array(c):
-        return sympy.Or(*c.ravel())
-    return c
+        return [(x, actions) for x in c.ravel()]
+    return [(c, actions)]
 
 
 def _pairs(lhs, rhs, eq):

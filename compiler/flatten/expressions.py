@@ -213,19 +213,24 @@ class Evaluator:
         return total
 
     def _call_pre(self, e, env):
-        _arity(e, 1)
-        v = self.ev(e.args[0], env)
-        return _map(lambda s: pre_symbol(s) if isinstance(s, sympy.Symbol) else s, v)
+        return _map(pre_symbol, self._variable_argument(e, env))
 
     def _call_edge(self, e, env):
-        _arity(e, 1)
-        v = self.ev(e.args[0], env)
-        return _map(lambda s: sympy.And(s, sympy.Not(pre_symbol(s))), v)
+        return _map(lambda s: sympy.And(s, sympy.Not(pre_symbol(s))),
+                    self._variable_argument(e, env))
 
     def _call_change(self, e, env):
+        return _map(lambda s: sympy.Ne(s, pre_symbol(s)), self._variable_argument(e, env))
+
+    def _variable_argument(self, e, env):
+        """The argument of pre/edge/change: a variable (or an array of variables)."""
         _arity(e, 1)
         v = self.ev(e.args[0], env)
-        return _map(lambda s: sympy.Ne(s, pre_symbol(s)), v)
+        items = v.ravel() if is_array(v) else [v]
+        if not all(isinstance(s, sympy.Symbol) and not self.ctx.is_parameter(s) for s in items):
+            raise TypeMismatchError(f"{e.func.dotted}() needs a variable as its argument, not an "
+                                    "expression (introduce a variable for it)", e.span)
+        return v
 
     def _call_initial(self, e, env):
         _arity(e, 0)
