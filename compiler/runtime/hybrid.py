@@ -192,7 +192,11 @@ class Hybrid(Events):
         d = self.knowns
         changed = self.set_values(self.evaluate(t, x, time_event)) if self.slots else []
         fire = self.firing(t, x)
-        n, r, m = self.bound_fns["discrete"](t, x, d, fire)
+        try:
+            n, r, m = self.bound_fns["discrete"](t, x, d, fire)
+        except (ArithmeticError, ValueError) as e:
+            raise SimulationError(f"evaluating the discrete equations and when-clauses failed "
+                                  f"at time {t:.10g}: {e}") from None
         moved = [s for s in self._discrete_slots if n[s] != d[s]]
         for s in moved:
             d[s] = n[s]
