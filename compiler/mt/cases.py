@@ -11,7 +11,9 @@ STRATEGIES = {1: "BC", 2: "TCRL", 3: "TCRL-ADFC"}
 STRATEGY_IDS = {name: k for k, name in STRATEGIES.items()}
 
 T_MT = 3.5  # s, the MT request (seed section V.C)
-SPECTRUM_WINDOW = (4.1, 4.3)  # s, Fig 25
+SPECTRUM_WINDOW = (4.1, 4.3)  # s, Fig 25 of the paper
+SPECTRUM_LENGTH = 0.2  # s, the length of the paper's window
+SPECTRUM_DELAY = 0.05  # s, after the engine reaches its ECVT speed (early firing)
 PERSON_MASS = 75.0  # kg, one person on board (Table 3/5 give the mass in persons)
 BASE_MASS = 1538.0  # kg, Table 1
 

@@ -167,7 +167,8 @@ def fig25_spectrum(runs, out_dir, window=C.SPECTRUM_WINDOW):
     ax.set_ylabel("jerk amplitude (m/s^3)")
     ax.legend(fontsize=7)
     ax.grid(alpha=0.3)
-    ax.set_title(f"Fig 25: jerk spectrum, {window[0]:g}-{window[1]:g} s")
+    ax.set_title(f"Fig 25: jerk spectrum, {window[0]:.3f}-{window[1]:.3f} s (early firing at the "
+                 "ECVT speed; the paper's 4.1-4.3 s)")
     return _save(fig, out_dir, "fig25_jerk_spectrum.png")
 
 

@@ -119,6 +119,20 @@ def firing_frequency(time, w_eng, t0: float, t1: float) -> float:
     return float(2 * np.mean(w_eng[sel]) / (2 * math.pi))
 
 
+def early_firing_window(time, w_ref, delay: float, length: float) -> tuple:
+    """The window of the jerk spectrum: `length` seconds starting `delay` after the engine speed
+    reference reaches its final (ECVT) value, when the engine fires at a steady speed. The
+    paper's 4.1-4.3 s (Fig 25) is the same moment of its timeline: 40 Hz = 1200 rpm."""
+    target = float(np.max(w_ref))
+    if not target > 0:
+        raise ValueError("the engine speed reference never rises: no firing window")
+    k = int(np.argmax(w_ref >= target * (1 - 1e-9)))
+    t0 = float(time[k]) + delay
+    if t0 + length > time[-1] + 1e-12:
+        raise ValueError(f"the run ends before the firing window {t0:g}-{t0 + length:g} s")
+    return (t0, t0 + length)
+
+
 @dataclass(frozen=True)
 class ObserverCheck:
     max_error: float  # N.m, max |T_S_hat - T_S| from t_from on

@@ -70,9 +70,12 @@ def run_one(compiled, spec: RunSpec, start=None, stop=None, t_from: float = C.T_
     """Simulate one (case, strategy) and compute its metrics."""
     from compiler.runtime import simulate
 
+    params = scenario_params(spec)
+    if start is not None:  # the controller samples from the start on (t_start, docs/mt.md)
+        params["t_start"] = float(start)
     t0 = _time.perf_counter()
     res = simulate(compiled, start=start, stop=stop, interval=INTERVAL, tolerance=TOLERANCE,
-                   method=method, params=scenario_params(spec), progress=False)
+                   method=method, params=params, progress=False)
     wall = _time.perf_counter() - t0
     m = run_metrics(res.time, res["plant.jerk"], res["plant.acc"], t_from, arms_window)
     return Run(spec, res, m, wall, float(res.time[-1] - res.time[0]))

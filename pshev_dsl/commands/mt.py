@@ -39,10 +39,12 @@ def run(args) -> int:
     from compiler.mt import cases as C
     from compiler.mt import report, study
 
-    strategies, case_names = _selection(args, C)
+    strategies, case_names, dste = _selection(args, C)
     _check_numbers(args)
     compiled = _compiled(C.MODEL)
     specs = study.default_specs(case_names, strategies, args.jset, args.seed)
+    if dste:  # the observer check of Fig 16 runs with the full DCCS
+        specs += study.default_specs(["dste_a", "dste_b"], [3], args.jset, args.seed)
     runs = study.run_all(compiled, specs, progress=False if args.quiet else None,
                          start=args.start, stop=args.stop, arms_window=args.arms_window,
                          method=args.method)
@@ -67,7 +69,7 @@ def run(args) -> int:
 
 def _selection(args, C):
     if args.all:
-        return [1, 2, 3], ["nominal", "case1", "case2", "case3", "dste_a", "dste_b"]
+        return [1, 2, 3], ["nominal", "case1", "case2", "case3"], True
     if args.strategy == "all":
         strategies = [1, 2, 3]
     elif args.strategy in C.STRATEGY_IDS:
@@ -78,10 +80,7 @@ def _selection(args, C):
              "all": ["nominal", "case1", "case2", "case3"]}
     if args.case not in table:
         raise UsageError(f"unknown case '{args.case}' (nominal, 1, 2, 3 or all)")
-    cases = list(table[args.case])
-    if args.dste:
-        cases += ["dste_a", "dste_b"]
-    return strategies, cases
+    return strategies, list(table[args.case]), args.dste
 
 
 def _check_numbers(args):
@@ -102,7 +101,8 @@ def _compiled(model):
 def _checks(runs) -> dict:
     """The observer check (Fig 16) and the jerk spectrum (Fig 25) where the runs allow."""
     from compiler.mt import cases as C
-    from compiler.mt.metrics import firing_frequency, observer_check, spectrum
+    from compiler.mt.metrics import (early_firing_window, firing_frequency, observer_check,
+                                     spectrum)
 
     out = {}
     for r in runs:
@@ -113,12 +113,18 @@ def _checks(runs) -> dict:
             r.extra["dste"] = chk
             out[r.spec.label] = {"dste_max_error": chk.max_error, "max_torque": chk.max_torque,
                                  "share": chk.share}
-        if r.spec.case.name == "nominal" and res.time[0] <= C.SPECTRUM_WINDOW[0] \
-                and res.time[-1] >= C.SPECTRUM_WINDOW[1]:
-            sp = spectrum(res.time, res["plant.jerk"], *C.SPECTRUM_WINDOW)
-            fire = firing_frequency(res.time, res["plant.w_eng"], *C.SPECTRUM_WINDOW)
+        if r.spec.case.name == "nominal":
+            try:
+                window = early_firing_window(res.time, res["dccs.ems.w_ref"], C.SPECTRUM_DELAY,
+                                             C.SPECTRUM_LENGTH)
+            except ValueError:
+                continue
+            sp = spectrum(res.time, res["plant.jerk"], *window)
+            fire = firing_frequency(res.time, res["plant.w_eng"], *window)
+            r.extra["spectrum_window"] = window
             out.setdefault(r.spec.label, {}).update(
-                {"spectrum_peak": sp.peak_frequency, "firing_frequency": fire})
+                {"spectrum_window": window, "spectrum_peak": sp.peak_frequency,
+                 "firing_frequency": fire})
     return out
 
 
@@ -126,9 +132,10 @@ def _check_lines(checks):
     lines = []
     for label, c in checks.items():
         if "spectrum_peak" in c:
-            lines.append(f"{label}: jerk spectrum 4.1-4.3 s peaks at {c['spectrum_peak']:.1f} Hz; "
-                         f"firing frequency (2 per revolution) {c['firing_frequency']:.1f} Hz "
-                         "(paper, Fig 25: 40 Hz)")
+            w0, w1 = c["spectrum_window"]
+            lines.append(f"{label}: jerk spectrum {w0:.3f}-{w1:.3f} s (early firing) peaks at "
+                         f"{c['spectrum_peak']:.1f} Hz; firing frequency (2 per revolution) "
+                         f"{c['firing_frequency']:.1f} Hz (paper, Fig 25, 4.1-4.3 s: 40 Hz)")
         if "share" in c:
             lines.append(f"{label}: DSTE max error {c['dste_max_error']:.2f} N.m = "
                          f"{100 * c['share']:.2f} % of the max drive-shaft torque "
@@ -162,8 +169,10 @@ def _figures(runs, out):
     if nominal:
         paths.append(F.fig23_jerk(runs, out))
         paths.append(F.fig24_arms(runs, out))
-        if runs[0].result.time[0] <= 4.1 and runs[0].result.time[-1] >= 4.3:
-            paths.append(F.fig25_spectrum(runs, out))
+        window = next((r.extra["spectrum_window"] for r in nominal.values()
+                       if "spectrum_window" in r.extra), None)
+        if window is not None:
+            paths.append(F.fig25_spectrum(runs, out, window))
     if any(r.spec.case.name.startswith("case") for r in runs):
         paths.append(F.fig26_robustness(runs, out))
     if any(r.spec.case.name.startswith("dste") for r in runs):
