@@ -1,0 +1,46 @@
+"""The drive-shaft torque observer in the mode transition (seed Fig 16) and the TCRL fed with
+measured third derivatives (the print's knowns), which diverges."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from compiler.mt import cases as C
+from compiler.mt import study
+from compiler.mt.metrics import observer_check
+
+
+@pytest.fixture(scope="module")
+def compiled():
+    from pshev_dsl import api
+
+    return api.load(C.MODEL).compiled()
+
+
+@pytest.mark.parametrize("case", C.dste_cases(), ids=lambda c: c.name)
+def test_dste_estimate_within_3_percent_of_the_maximum_drive_shaft_torque(compiled, case):
+    run = study.run_one(compiled, study.RunSpec(case, 3, 7.0))
+    r = run.result
+    actual = C_I0 * r["plant.tau_TI"]
+    chk = observer_check(r.time, r["dccs.dste.T_S_hat"], actual, C.T_MT)
+    assert chk.share < 0.03
+    # and the check is not empty: the shaft carries a real torque, which moves during the MT
+    assert chk.max_torque > 50 and np.ptp(actual[r.time >= C.T_MT]) > 5
+    if case.name == "dste_b":  # 2000 kg on 9 %: the shaft holds the car on the hill
+        assert np.mean(actual) > 500
+
+
+C_I0 = 4.044
+
+
+def test_tcrl_with_measured_third_derivatives_runs_away_in_stage_1(compiled):
+    """knowns = 2: the bands follow the motors' own inertia torque rates (positive feedback).
+    In stage 1 (before the MT request, nothing else happening) MG2 is driven to its limit."""
+    from compiler.runtime import simulate
+
+    res = simulate(compiled, start=3.0, stop=3.4, interval=1e-3, method="DOP853",
+                   params={"strategy": 2, "dccs.tcrlKnowns": 2}, progress=False)
+    assert np.max(np.abs(res["dccs.tauMG2_ref"])) == pytest.approx(246.0)
+    lever = simulate(compiled, start=3.0, stop=3.4, interval=1e-3, method="DOP853",
+                     params={"strategy": 2}, progress=False)
+    assert np.ptp(lever["dccs.tauMG2_ref"]) < 1.0  # the default knowns hold it still
