@@ -212,6 +212,8 @@ def test_tcrl_stage3_follows_the_carrier_torque_and_scales_the_step_as_the_hand_
     hi2 = np.maximum((jset - j0 - g1 * r1) / g2, (-jset - j0 - g1 * r1) / g2)
     lo1 = np.minimum((jset - j0 - g2 * r2) / g1, (-jset - j0 - g2 * r2) / g1)
     assert close(r["tcrl.hi2"], hi2, 1e-8) and close(r["tcrl.lo1"], lo1, 1e-8)
+    # ... which are the derived rate functions of PSHEV.Stages.Laws with the lever knowns
+    assert close(r["tcrl.hi2"], r["hi2_law"], 1e-8) and close(r["tcrl.lo1"], r["lo1_law"], 1e-8)
     inside = (r1 >= r["tcrl.lo1"] - 1e-6) & (r1 <= r["tcrl.hi1"] + 1e-6)
     assert np.all(inside & (r2 >= r["tcrl.lo2"] - 1e-6) & (r2 <= r["tcrl.hi2"] + 1e-6))
     # the step of the distribution (at 20.5 ms) is spread over several samples

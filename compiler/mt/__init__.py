@@ -9,7 +9,5 @@ Modules, in the order a reader meets them:
     study.py    runs (strategy x case) on a compiled model, with a progress bar, one CSV per run
     report.py   the Table 4 analogue as text and JSON
     figures.py  the paper's figures (Figs 16-26) as PNG files (matplotlib, Agg backend)
-    linear.py   the linearised ECVT driveline with the sampled controller: how much of the
-                firing ripple a loop with the sample hold and the motor current lag can remove
 The command is `pshev mt` (pshev_dsl/commands/mt.py); docs/mt.md explains the whole study.
 """

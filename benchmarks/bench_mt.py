@@ -1,0 +1,89 @@
+"""Speed of the mode-transition study: three strategies of one case, and the cost of a DCCS sample.
+
+    python benchmarks/bench_mt.py [--case nominal] [--method DOP853] [--repeat 1]
+
+Prints the compile time of PSHEV.Scenarios.ModeTransition (cold, in this process with an empty
+cache), the wall time of BC, TCRL and TCRL-ADFC on one case (2.5 simulated seconds each, 2500
+controller samples of 1 ms) and the real-time factor of the three together (simulated seconds
+of one case over the summed wall time; the issue's target is > 1), and, from a profile of the
+TCRL-ADFC run, what one controller sample costs: the generated discrete equations of the whole
+DCCS (all blocks) per evaluation, the evaluations per sample (the runtime's event iteration),
+and the runtime's own work per sample event (the rest of the event handling).
+"""
+from __future__ import annotations
+
+import argparse
+import cProfile
+import os
+import pstats
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--case", default="nominal", help="nominal, case1, case2, case3")
+    ap.add_argument("--method", default="DOP853")
+    ap.add_argument("--repeat", type=int, default=1, help="runs per strategy (best is kept)")
+    args = ap.parse_args()
+    os.environ["PSHEV_CACHE"] = tempfile.mkdtemp(prefix="pshev-bench-mt-")
+    from pshev_dsl import api
+    from compiler.mt import cases as C
+    from compiler.mt import study
+
+    t0 = time.perf_counter()
+    m = api.load(C.MODEL)
+    compiled = m.compiled()
+    print(f"compile (cold): {time.perf_counter() - t0:.2f} s")
+    specs = study.default_specs([args.case], [1, 2, 3], 7.0)
+    runs = []
+    for spec in specs:
+        best = None
+        for _ in range(args.repeat):
+            r = study.run_one(compiled, spec, method=args.method)
+            best = r if best is None or r.wall < best.wall else best
+        runs.append(best)
+        st = best.result.stats
+        print(f"{C.STRATEGIES[spec.strategy]:<10} wall {best.wall:6.2f} s for {best.simulated:.2f} s "
+              f"({best.simulated / best.wall:5.2f}x real time); steps {st.steps}, rhs {st.rhs_calls}, "
+              f"time events {st.time_events}, state events {st.state_events}; "
+              f"|jerk| max {best.metrics.jerk_max:.2f}")
+    total = sum(r.wall for r in runs)
+    print(f"three strategies together: {total:.2f} s wall for {runs[0].simulated:.2f} s simulated "
+          f"= {study.realtime_factor(runs):.2f}x real time")
+    sample_cost(compiled, specs[-1], args.method, study)
+
+
+def sample_cost(compiled, spec, method, study):
+    prof = cProfile.Profile()
+    t0 = time.perf_counter()
+    prof.enable()
+    r = study.run_one(compiled, spec, method=method)
+    prof.disable()
+    wall = time.perf_counter() - t0
+    stats = pstats.Stats(prof).stats
+    disc = [(v[1], v[2]) for k, v in stats.items() if k[2] == "discrete" and k[0].startswith("<pshev")]
+    rhs = [(v[1], v[2]) for k, v in stats.items() if k[2] == "rhs" and k[0].startswith("<pshev")]
+    cons = [(v[1], v[3]) for k, v in stats.items() if k[2] == "consistent"]
+    samples = r.result.stats.time_events
+    n_d, t_d = disc[0] if disc else (0, 0.0)
+    n_r, t_r = rhs[0] if rhs else (0, 0.0)
+    n_c, t_c = cons[0] if cons else (0, 0.0)
+    print(f"\none TCRL-ADFC run under the profiler ({wall:.2f} s wall, {samples} samples):")
+    print(f"  generated DCCS discrete equations: {1e6 * t_d / max(n_d, 1):.1f} us per evaluation, "
+          f"{n_d / max(samples, 1):.2f} evaluations per sample "
+          f"-> {1e6 * t_d / max(samples, 1):.1f} us per sample")
+    print(f"  runtime event handling (event iteration, rebinding, with the discrete equations): "
+          f"{1e6 * t_c / max(samples, 1):.0f} us per sample")
+    print(f"  continuous right-hand side: {1e6 * t_r / max(n_r, 1):.1f} us per call, "
+          f"{n_r / max(samples, 1):.1f} calls per sample")
+    print("  (profiler overhead inflates all three; their ratios are what matters)")
+
+
+if __name__ == "__main__":
+    main()
