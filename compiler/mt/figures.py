@@ -62,26 +62,34 @@ def fig17_power_sources(run, out_dir):
 
 
 def fig18_19_tcrl_bounds(run, out_dir):
+    """The band of each motor's torque rate and the rate applied: the whole MT and a 60 ms
+    close-up in ECVT (where the band follows the firing ripple of the carrier torque)."""
     plt = _plt()
     r = run.result
     t = r.time
+    st = r["dccs.sup.stage"]
+    t4 = t[np.argmax(st == 4)] if np.any(st == 4) else t[-1] - 0.1
+    zoom = (t >= t4 + 0.2) & (t <= t4 + 0.26)
+    if not np.any(zoom):
+        zoom = t >= t[-1] - 0.06
     paths = []
     for k, fig_no in ((1, 18), (2, 19)):
-        fig, ax = plt.subplots(figsize=(8, 3.6))
-        y = r[f"dccs.tcrl.Y{k}"]
+        fig, ax = plt.subplots(2, 1, figsize=(8, 5.6))
+        y = r[f"dccs.tcrl.Y{k}"] + r[f"dccs.sum.A{k}"]
         rate = np.concatenate([[0.0], np.diff(y) / np.diff(t)])
         lo, hi = r[f"dccs.tcrl.lo{k}"], r[f"dccs.tcrl.hi{k}"]
-        ax.fill_between(t, lo, hi, color="tab:green", alpha=0.25, lw=0, label="allowed band")
-        ax.plot(t, rate, lw=0.7, color="k", label="rate of the TCRL output")
-        span = np.percentile(np.abs(np.concatenate([lo, hi])[np.isfinite(np.concatenate([lo, hi]))]), 99)
-        ax.set_ylim(-1.2 * span, 1.2 * span)
-        ax.set_ylabel(f"dT_MG{k}/dt (N.m/s)")
-        ax.set_xlabel("time (s)")
-        _stage_lines(ax, run)
-        ax.legend(fontsize=7, loc="upper left")
-        ax.grid(alpha=0.3)
-        ax.set_title(f"Fig {fig_no}: MG{k} torque change rate limitation "
-                     f"(j_set = {run.spec.j_set:g} m/s^3, {C.STRATEGIES[run.spec.strategy]})")
+        for a, sel in ((ax[0], slice(None)), (ax[1], zoom)):
+            a.fill_between(t[sel], lo[sel], hi[sel], color="tab:green", alpha=0.35, lw=0,
+                           step="pre", label="band of the derived law at -+j_set")
+            a.step(t[sel], rate[sel], where="pre", lw=0.8, color="k", label="rate applied")
+            a.set_ylabel(f"dT_MG{k}/dt (N.m/s)")
+            a.grid(alpha=0.3)
+        _stage_lines(ax[0], run)
+        ax[0].legend(fontsize=7, loc="upper left")
+        ax[1].set_xlabel("time (s)")
+        ax[1].set_title("close-up in ECVT", fontsize=8)
+        ax[0].set_title(f"Fig {fig_no}: MG{k} torque change rate limitation "
+                        f"(j_set = {run.spec.j_set:g} m/s^3, {C.STRATEGIES[run.spec.strategy]})")
         paths.append(_save(fig, out_dir, f"fig{fig_no}_tcrl_mg{k}.png"))
     return paths
 
