@@ -464,15 +464,7 @@ class HybridIntegration(Integration):
             if hit is not None:
                 return (k, *hit, True)
         while solver.status == "running":
-            try:
-                message = solver.step()
-            except (ArithmeticError, ValueError) as e:
-                raise SimulationError(f"evaluating the model failed after time "
-                                      f"{solver.t:.10g}: {e}") from None
-            if solver.status == "failed":
-                raise SimulationError(f"the integrator {self.opts['method']} failed at time "
-                                      f"{solver.t:.10g}: {message}")
-            self.stats.steps += 1
+            self.one_step(solver)
             k, hit = self.step_part(solver, solver.t_old, times, values, k)
             if hit is not None:
                 return (k, *hit, True)

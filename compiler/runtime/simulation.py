@@ -250,19 +250,23 @@ class Integration:
                 ev.time_events += 1
                 ev.settle(t, x, time_event=True)
 
+    def one_step(self, solver) -> None:
+        """One integrator step; a failure is a SimulationError with the time."""
+        try:
+            message = solver.step()
+        except (ArithmeticError, ValueError) as e:
+            raise SimulationError(f"evaluating the model failed after time "
+                                  f"{solver.t:.10g}: {e}") from None
+        if solver.status == "failed":
+            raise SimulationError(f"the integrator {self.opts['method']} failed at time "
+                                  f"{solver.t:.10g}: {message}")
+        self.stats.steps += 1
+
     def advance(self, solver, times, values, k: int):
         """Step to the solver's t_bound or to the first state event: (k, t, x, event?)."""
         nt, ev = len(times), self.events
         while solver.status == "running":
-            try:
-                message = solver.step()
-            except (ArithmeticError, ValueError) as e:
-                raise SimulationError(f"evaluating the model failed after time "
-                                      f"{solver.t:.10g}: {e}") from None
-            if solver.status == "failed":
-                raise SimulationError(f"the integrator {self.opts['method']} failed at time "
-                                      f"{solver.t:.10g}: {message}")
-            self.stats.steps += 1
+            self.one_step(solver)
             t, x, dense = solver.t, solver.y, None
             crossed = ev.crossed(t, x)
             if crossed:
