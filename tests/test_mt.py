@@ -100,3 +100,6 @@ def test_stages_happen_in_order_and_the_engine_starts(nominal):
     assert np.mean(r["plant.w_eng"][late]) == pytest.approx(1200 * math.pi / 30, rel=0.03)
     v = r["plant.v"]
     assert np.max(np.abs(v - 30 / 3.6)) < 0.3  # the vehicle keeps its 30 km/h
+    for run in nominal.values():  # steady EV drive until the request
+        before = run.result.time < C.T_MT
+        assert np.max(np.abs(run.result["plant.jerk"][before])) < 0.05

@@ -1,5 +1,5 @@
-"""The drive-shaft torque observer in the mode transition (seed Fig 16) and the TCRL fed with
-measured third derivatives (the print's knowns), which diverges."""
+"""The drive-shaft torque observer in the mode transition (seed Fig 16), and the TCRL fed with
+measured third derivatives (the print's knowns), which makes the jerk worse than no TCRL."""
 from __future__ import annotations
 
 import numpy as np
@@ -33,14 +33,15 @@ def test_dste_estimate_within_3_percent_of_the_maximum_drive_shaft_torque(compil
 C_I0 = 4.044
 
 
-def test_tcrl_with_measured_third_derivatives_runs_away_in_stage_1(compiled):
+def test_tcrl_with_measured_third_derivatives_is_worse_than_no_tcrl(compiled):
     """knowns = 2: the bands follow the motors' own inertia torque rates (positive feedback).
-    In stage 1 (before the MT request, nothing else happening) MG2 is driven to its limit."""
+    Once the MT excites the driveline, the TCRL amplifies the jerk beyond BC's."""
     from compiler.runtime import simulate
 
-    res = simulate(compiled, start=3.0, stop=3.4, interval=1e-3, method="DOP853",
-                   params={"strategy": 2, "dccs.tcrlKnowns": 2}, progress=False)
-    assert np.max(np.abs(res["dccs.tauMG2_ref"])) == pytest.approx(246.0)
-    lever = simulate(compiled, start=3.0, stop=3.4, interval=1e-3, method="DOP853",
-                     params={"strategy": 2}, progress=False)
-    assert np.ptp(lever["dccs.tauMG2_ref"]) < 1.0  # the default knowns hold it still
+    def jerk_max(params):
+        res = simulate(compiled, start=3.0, stop=4.3, interval=1e-3, method="DOP853",
+                       params=params, progress=False)
+        return np.max(np.abs(res["plant.jerk"][res.time >= C.T_MT]))
+
+    measured = jerk_max({"strategy": 2, "dccs.tcrlKnowns": 2})
+    assert measured > jerk_max({"strategy": 1}) > 3 * jerk_max({"strategy": 2})
