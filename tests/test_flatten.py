@@ -245,3 +245,48 @@ end Top;
 """, "Top")
     assert [flat.var(f"a[{i}]").binding for i in (1, 2)] == [1, 2]
     assert flat.var("a[2]").unit == "rad"
+
+
+def test_record_binding_gives_each_field_the_other_records_field(tmp_path):
+    flat = flat_of(tmp_path, """
+record R
+  parameter Real a = 2;
+  parameter Real b = a*3;
+end R;
+block B
+  parameter R p;
+  Real y;
+equation
+  y = p.a + p.b;
+end B;
+model Top
+  parameter R p(a = 5);
+  B blk(p = p);
+end Top;
+""", "Top")
+    S = sympy.Symbol
+    assert flat.var("blk.p.a").binding == S("p.a")
+    assert flat.var("blk.p.b").binding == S("p.b")
+
+
+def test_if_statement_assigning_the_output_in_every_branch(tmp_path):
+    flat = flat_of(tmp_path, """
+function f
+  input Real u;
+  output Real y;
+algorithm
+  if u > 0 then
+    y := 1;
+  else
+    y := 2;
+  end if;
+end f;
+model Top
+  Real z;
+equation
+  z = f(time - 0.5);
+end Top;
+""", "Top")
+    rhs = flat.equations[0].rhs
+    t = sympy.Symbol("time")
+    assert (rhs.subs(t, 1.0), rhs.subs(t, 0.0)) == (1, 2)

@@ -106,7 +106,8 @@ class Executor:
         self.values.clear()
         self.values.update(before)
         for k in keys:
-            pieces = [(vals.get(k, self._unassigned(k, before)), c) for c, vals in outcomes]
+            pieces = [(vals[k] if k in vals else self._unassigned(k, before), c)
+                      for c, vals in outcomes]
             if pieces[-1][1] is not sympy.true:
                 pieces.append((self._unassigned(k, before), sympy.true))
             self.values[k] = sympy.Piecewise(*pieces)

@@ -16,7 +16,7 @@ import numpy as np
 from pshev_dsl import ast
 from pshev_dsl.diagnostics import ModifierError, NameLookupError
 
-from .modification import EMPTY, Mod, element_of, from_ast, merge
+from .modification import EMPTY, Binding, Mod, element_of, from_ast, merge
 from .scope import BUILTIN_TYPES, Scope, resolve_class
 
 BUILTIN_ATTRIBUTES = {
@@ -152,6 +152,8 @@ class Node:
             self._removed.add(comp.name)
             return None
         mod = self.mod.subs.get(comp.name, EMPTY)
+        if self.mod.value is not None and mod.value is None:
+            mod = replace(mod, value=_field_of(self.mod.value, comp.name, self.path))
         for arg, ext_lex in ext_mods:
             m = from_ast(ast.Modification((arg,)), Env(self, ext_lex))
             mod = merge(mod, m.subs[_head(arg)], name=comp.name)
@@ -164,6 +166,18 @@ class Node:
 
 def _head(arg: ast.ElementModification) -> str:
     return arg.name.split(".")[0]
+
+
+def _field_of(binding: Binding, name: str, path: str) -> Binding:
+    """A record-valued binding `r = other` gives each field `r.f` the binding `other.f`."""
+    expr = binding.expr
+    if not isinstance(expr, ast.ComponentRef) or binding.index:
+        raise ModifierError(f"the binding of '{path}' must name another record instance "
+                            "(a record constructor or an array of records is not supported "
+                            "here); modify its fields instead", getattr(expr, "span", None))
+    field_ref = ast.ComponentRef(expr.parts + (ast.RefPart(name, (), expr.span),), expr.global_,
+                                 expr.span)
+    return replace(binding, expr=field_ref)
 
 
 def element_indices(dims: tuple):
