@@ -38,6 +38,8 @@ def _simulate_options(p):
     p.add_argument("--vars", nargs="+", metavar="PATTERN", help="glob patterns of variables")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--stats", action="store_true", help="print solver statistics")
+    p.add_argument("--event-points", action="store_true",
+                   help="also record each event instant (a row before and a row after it)")
     p.add_argument("--no-cache", action="store_true", help="recompile even if cached")
 
 
@@ -124,7 +126,7 @@ def cmd_simulate(args) -> int:
     progress = None if not args.quiet else False
     res = model.simulate(start=args.start, stop=args.stop, interval=args.interval,
                          tolerance=args.tolerance, method=args.method, params=params or None,
-                         progress=progress)
+                         progress=progress, event_points=args.event_points)
     if args.out:
         res.to_csv(args.out, args.vars)
         print(f"wrote {args.out} ({len(res.time)} points)", file=sys.stderr)

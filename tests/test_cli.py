@@ -97,3 +97,31 @@ def test_python_dash_m_runs_a_library_model(tmp_path):
     assert {"inertia3.phi", "inertia3.w"} <= set(header)
     assert header[0] == "time" and all(h.startswith("inertia3.") for h in header[1:])
     assert rows[-1][0] == pytest.approx(1.0)
+
+
+BOUNCE = """
+model Ball
+  Real h(start = 1, fixed = true);
+  Real v(start = 0, fixed = true);
+equation
+  der(h) = v;
+  der(v) = -9.81;
+  when h < 0 then
+    reinit(v, -0.5*pre(v));
+  end when;
+end Ball;
+"""
+
+
+def test_event_points_option_records_both_sides_of_an_event(tmp_path):
+    model = tmp_path / "ball.pshev"
+    model.write_text(BOUNCE)
+    out = tmp_path / "ball.csv"
+    assert main(["simulate", str(model), "--stop", "0.6", "--interval", "0.1", "--tolerance",
+                 "1e-10", "--event-points", "--vars", "v", "--out", str(out), "--quiet"]) == 0
+    header, rows = read(out)
+    t_hit = math.sqrt(2 / 9.81)  # first bounce
+    at = [r for r in rows if abs(r[0] - t_hit) < 1e-6]  # h < 0 rises, then falls again
+    assert len(at) >= 2 and len(at) % 2 == 0
+    assert at[0][1] == pytest.approx(-9.81 * t_hit, rel=1e-6)  # before the reinit
+    assert all(r[1] == pytest.approx(0.5 * 9.81 * t_hit, rel=1e-6) for r in at[1:])
