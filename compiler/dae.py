@@ -155,14 +155,19 @@ def from_flat(flat) -> DAE:
     """Stage 3: the flat model (compiler.flatten.FlatModel) as a DAE."""
     variables = tuple(_dae_var(v) for v in flat.variables if v.type != "String")
     kinds = {v.symbol: v.kind for v in variables}
-    equations, discrete = [], []
+    equations, discrete, aliases = [], [], []
     in_when = _when_targets(flat.when_clauses)
     for eq in flat.equations:
+        if all(isinstance(x, sympy.Symbol) and kinds.get(x) == "discrete"
+               for x in (eq.lhs, eq.rhs)):
+            aliases.append(eq)  # `a = b` between discrete variables: oriented below
+            continue
         target = _discrete_target(eq, kinds, in_when)
         if target is not None:
             discrete.append(target)
         else:
             equations.append(DaeEquation(_residual(eq), eq.text, eq.span, eq.origin))
+    discrete.extend(_orient_discrete_aliases(aliases, in_when | {d[0] for d in discrete}))
     initial = tuple(DaeEquation(_residual(eq), eq.text, eq.span, eq.origin)
                     for eq in flat.initial_equations)
     derivatives = _derivatives(equations, initial, flat.when_clauses, kinds)
@@ -212,6 +217,29 @@ def _discrete_target(eq, kinds, in_when=frozenset()):
         if isinstance(a, sympy.Symbol) and kinds.get(a) == "discrete" and a not in in_when:
             return (a, b, eq.span)
     return None
+
+
+def _orient_discrete_aliases(aliases, defined) -> list:
+    """Connect equations between discrete variables (`a = b`) carry a value from the one that
+    is defined (by a when-clause or an equation) to the other, whichever side it stands on."""
+    defined, pending, out = set(defined), list(aliases), []
+    while pending:
+        rest = []
+        for eq in pending:
+            a, b = eq.lhs, eq.rhs
+            if b in defined and a not in defined:
+                out.append((a, b, eq.span))
+                defined.add(a)
+            elif a in defined and b not in defined:
+                out.append((b, a, eq.span))
+                defined.add(b)
+            else:
+                rest.append(eq)
+        if len(rest) == len(pending):  # nothing oriented: keep the written direction
+            out.extend((eq.lhs, eq.rhs, eq.span) for eq in rest)
+            break
+        pending = rest
+    return out
 
 
 def _when_targets(whens) -> frozenset:
