@@ -43,3 +43,28 @@ def test_integer_signal_through_an_outer_connector(tmp_path):
     assert list(res["w.src.k"]) == counts
     assert list(res["w.use.k"]) == counts and list(res["w.k"]) == counts
     assert list(res["w.use.y"]) == [2 * c for c in counts]
+
+
+GUARD = """
+model Guard "b is computed before the division it guards, in the same when-clause"
+  discrete Real b(start = 0, fixed = true);
+  discrete Real q(start = 0, fixed = true);
+  Real x(start = 0, fixed = true);
+equation
+  der(x) = 1;
+  when sample(0, 0.01) then
+    b = if x > 0.015 then 0 else 1;
+    q = if b > 0 then 1/b else 0;
+  end when;
+end Guard;
+"""
+
+
+def test_relations_in_a_when_body_take_their_value_at_the_event(tmp_path):
+    path = tmp_path / "g.pshev"
+    path.write_text(textwrap.dedent(GUARD))
+    m = api.load(str(path))
+    assert m.flat().relations == ()  # only the clock generates events
+    res = m.simulate(stop=0.05, interval=0.01, progress=False)
+    assert list(res["b"]) == [1, 1, 0, 0, 0, 0]
+    assert list(res["q"]) == [1, 1, 0, 0, 0, 0]

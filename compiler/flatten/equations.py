@@ -3,6 +3,8 @@ turned into conditional residuals, `when` into WhenClauses, `connect` recorded f
 connection sets, algorithms executed symbolically."""
 from __future__ import annotations
 
+import contextlib
+
 import numpy as np
 import sympy
 
@@ -142,10 +144,21 @@ class EquationBuilder:
         branches = []
         for cond, body in eq.branches:
             actions: list = []
-            for e in body:
-                self._when_action(e, env, actions)
+            with self._at_events_only():
+                for e in body:
+                    self._when_action(e, env, actions)
             branches.extend(_branches(self.ev(cond, env), tuple(actions)))
         self.whens.append(WhenClause(tuple(branches), eq.span))
+
+    @contextlib.contextmanager
+    def _at_events_only(self):
+        """A when-clause body is evaluated only at its events: its relations take their value
+        there and then, they generate no events of their own (Modelica 8.5)."""
+        self.ctx.evaluator.no_event += 1
+        try:
+            yield
+        finally:
+            self.ctx.evaluator.no_event -= 1
 
     def _when_action(self, e, env, actions):
         if isinstance(e, ast.EqSimple):
@@ -235,7 +248,8 @@ class EquationBuilder:
         branches = []
         for cond, body in st.branches:
             ex = Executor(self.ctx, env, "model")
-            ex.run(body)
+            with self._at_events_only():
+                ex.run(body)
             actions = [("assign", k, v) for k, v in ex.values.items()]
             actions += [("reinit", k, v) for k, v in ex.reinits]
             actions += [("assert", c, m) for c, m, _ in ex.asserts]
