@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import math
 import time as _time
+from operator import itemgetter
 
 import numpy as np
 
@@ -52,12 +53,25 @@ def _span(s):
     return Span(*s) if s else None
 
 
+def _getter(slots):
+    """A function: list -> tuple of the list's items at `slots` (in C, for the hot loops)."""
+    slots = list(slots)
+    if not slots:
+        return lambda d: ()
+    if len(slots) == 1:
+        s = slots[0]
+        return lambda d: (d[s],)
+    return itemgetter(*slots)
+
+
 class Hybrid(Events):
     """The knowns vector with its discrete part, the event iteration and the sample clocks."""
 
     def __init__(self, compiled, knowns: list):
         self.layout = L = compiled.event_layout
         self.binds = 0
+        namespace = getattr(compiled, "namespace", None)  # the generated bind, looked up once
+        self._bind = namespace()["bind"] if namespace is not None else compiled.bind
         super().__init__(compiled, knowns)
         self.rebind()
         for s, v in zip(L.hybrid_slots, self.bound_fns["event_starts"]()):
@@ -84,11 +98,16 @@ class Hybrid(Events):
         self.output_names = tuple(compiled.output_names) + tuple(L.discrete_names)
         self._discrete_slots = list(L.discrete_slots)
         self._checks = bool(L.assertion_messages)
+        self._hybrid_of = _getter(L.hybrid_slots)
+        self._discrete_of = _getter(L.discrete_slots)
+        self._pre_slots = [p for p, _ in L.pre_pairs]
+        self._pre_of = _getter(self._pre_slots)
+        self._pre_sources_of = _getter([v for _, v in L.pre_pairs])
 
     # binding -----------------------------------------------------------------------------
     def rebind(self) -> None:
         """Bind the continuous functions to the current knowns; wrap outputs and rhs."""
-        self.bound_fns = self.c.bind(self.knowns)
+        self.bound_fns = self._bind(self.knowns)
         self.binds += 1
         self.bound_values = [self.knowns[s] for s in self.layout.bound_slots]
         self.fns = self.wrapped(self.bound_fns)
@@ -161,14 +180,13 @@ class Hybrid(Events):
         """Step 2: the discrete values consistent with the relations, pre held.
         Returns (reinit requests, action messages, iterations used)."""
         d, seen = self.knowns, {}
-        hybrid = self.layout.hybrid_slots
         for it in range(MAX_ITERATIONS):
             changes, r, m = self.one_pass(t, x, time_event)
             if not changes or (self.acyclic and self.sensitive.isdisjoint(
                     s for s in changes if s not in self.relation_set)):
                 return r, m, it + 1  # (a pass in sorted order feeds nothing back: done)
             self.track(changes)
-            state = tuple(d[s] for s in hybrid)
+            state = self._hybrid_of(d)
             if state in seen:  # the fixed-point iteration cycles: search the configurations
                 cycle = list(seen)[seen[state]:]
                 r, m = self.mixed(t, x, time_event, cycle)
@@ -197,7 +215,8 @@ class Hybrid(Events):
         except (ArithmeticError, ValueError) as e:
             raise SimulationError(f"evaluating the discrete equations and when-clauses failed "
                                   f"at time {t:.10g}: {e}") from None
-        moved = [s for s in self._discrete_slots if n[s] != d[s]]
+        moved = [s for s, a, b in zip(self._discrete_slots, self._discrete_of(n),
+                                      self._discrete_of(d)) if a != b]
         for s in moved:
             d[s] = n[s]
         if changed or moved:
@@ -242,23 +261,29 @@ class Hybrid(Events):
             for i, value in r:
                 self.jumped |= x[i] != value
                 x[i] = value
-            moved = [p for p, v in L.pre_pairs if d[p] != d[v]]
-            for p, v in L.pre_pairs:
-                d[p] = d[v]
+            moved = self.copy_pre()
             self.cond_pre = self.cond
             if not r and self.pre_readers.isdisjoint(moved):
                 self.refresh()
                 self.check(t, x)
                 return x
             self.refresh()
+            moved = set(moved)
             self.track([v for p, v in L.pre_pairs if p in moved])
         self.chattering(t)
 
+    def copy_pre(self) -> list:
+        """pre values := the values; the pre slots whose value changed."""
+        d, pres = self.knowns, self._pre_slots
+        values = self._pre_sources_of(d)
+        moved = [p for p, a, b in zip(pres, self._pre_of(d), values) if a != b]
+        for p, v in zip(pres, values):
+            d[p] = v
+        return moved
+
     def begin(self, t, x) -> None:
         """pre values := the values before the event."""
-        d = self.knowns
-        for p, v in self.layout.pre_pairs:
-            d[p] = d[v]
+        self.copy_pre()
         self.capture(t, x)
 
     def capture(self, t, x) -> None:
@@ -389,8 +414,7 @@ class Hybrid(Events):
         for i in due:
             self.knowns[self.layout.sample_slots[i]] = 0.0
             self.clock_k[i] += 1
-        for p, v in self.layout.pre_pairs:
-            self.knowns[p] = self.knowns[v]
+        self.copy_pre()
         self.cond_pre = self.bound_fns["conditions"](t, x, self.knowns)
         self.refresh()
 
