@@ -70,8 +70,6 @@ class Hybrid(Events):
     def __init__(self, compiled, knowns: list):
         self.layout = L = compiled.event_layout
         self.binds = 0
-        namespace = getattr(compiled, "namespace", None)  # the generated bind, looked up once
-        self._bind = namespace()["bind"] if namespace is not None else compiled.bind
         super().__init__(compiled, knowns)
         self.rebind()
         for s, v in zip(L.hybrid_slots, self.bound_fns["event_starts"]()):
@@ -99,15 +97,11 @@ class Hybrid(Events):
         self._discrete_slots = list(L.discrete_slots)
         self._checks = bool(L.assertion_messages)
         self._hybrid_of = _getter(L.hybrid_slots)
-        self._discrete_of = _getter(L.discrete_slots)
-        self._pre_slots = [p for p, _ in L.pre_pairs]
-        self._pre_of = _getter(self._pre_slots)
-        self._pre_sources_of = _getter([v for _, v in L.pre_pairs])
 
     # binding -----------------------------------------------------------------------------
     def rebind(self) -> None:
         """Bind the continuous functions to the current knowns; wrap outputs and rhs."""
-        self.bound_fns = self._bind(self.knowns)
+        self.bound_fns = self.c.bind(self.knowns)
         self.binds += 1
         self.bound_values = [self.knowns[s] for s in self.layout.bound_slots]
         self.fns = self.wrapped(self.bound_fns)
@@ -215,8 +209,7 @@ class Hybrid(Events):
         except (ArithmeticError, ValueError) as e:
             raise SimulationError(f"evaluating the discrete equations and when-clauses failed "
                                   f"at time {t:.10g}: {e}") from None
-        moved = [s for s, a, b in zip(self._discrete_slots, self._discrete_of(n),
-                                      self._discrete_of(d)) if a != b]
+        moved = [s for s in self._discrete_slots if n[s] != d[s]]
         for s in moved:
             d[s] = n[s]
         if changed or moved:
@@ -261,7 +254,9 @@ class Hybrid(Events):
             for i, value in r:
                 self.jumped |= x[i] != value
                 x[i] = value
-            moved = self.copy_pre()
+            moved = [p for p, v in L.pre_pairs if d[p] != d[v]]
+            for p, v in L.pre_pairs:
+                d[p] = d[v]
             self.cond_pre = self.cond
             if not r and self.pre_readers.isdisjoint(moved):
                 self.refresh()
@@ -272,18 +267,11 @@ class Hybrid(Events):
             self.track([v for p, v in L.pre_pairs if p in moved])
         self.chattering(t)
 
-    def copy_pre(self) -> list:
-        """pre values := the values; the pre slots whose value changed."""
-        d, pres = self.knowns, self._pre_slots
-        values = self._pre_sources_of(d)
-        moved = [p for p, a, b in zip(pres, self._pre_of(d), values) if a != b]
-        for p, v in zip(pres, values):
-            d[p] = v
-        return moved
-
     def begin(self, t, x) -> None:
         """pre values := the values before the event."""
-        self.copy_pre()
+        d = self.knowns
+        for p, v in self.layout.pre_pairs:
+            d[p] = d[v]
         self.capture(t, x)
 
     def capture(self, t, x) -> None:
@@ -414,7 +402,9 @@ class Hybrid(Events):
         for i in due:
             self.knowns[self.layout.sample_slots[i]] = 0.0
             self.clock_k[i] += 1
-        self.copy_pre()
+        d = self.knowns
+        for p, v in self.layout.pre_pairs:
+            d[p] = d[v]
         self.cond_pre = self.bound_fns["conditions"](t, x, self.knowns)
         self.refresh()
 
