@@ -484,24 +484,6 @@ class HybridIntegration(Integration):
                 return (k, *hit, True)
         return k, solver.t, np.array(solver.y, dtype=float), False
 
-    def step_part(self, solver, a, times, values, k):
-        """Events and output points of the solver's last step from time `a` on:
-        (k, (t, x) of the first state event or None)."""
-        ev, nt = self.events, len(times)
-        t, x, dense = solver.t, solver.y, None
-        crossed = ev.crossed(t, x)
-        if crossed:
-            dense = solver.dense_output()
-            t = ev.locate(dense, a, t, crossed)
-            x = dense(t)
-        if k < nt and times[k] <= t:
-            j = int(np.searchsorted(times, t, side="right"))
-            dense = dense or solver.dense_output()
-            self.output(times[k:j], dense(times[k:j]).T.reshape(j - k, -1), values, k)
-            k = j
-        self.progress.update(t)
-        return k, ((t, np.array(x, dtype=float)) if crossed else None)
-
     def snapshot(self, t, x):
         return self.events.fns["outputs"](t, x) if self.events.record_events else None
 
