@@ -1,0 +1,380 @@
+"""The native explicit integrator: Dormand-Prince 5(4), dense output, relations, stiffness."""
+# `integrate` runs whole integration segments in machine code. It is compiled once for all
+# models, eagerly for one signature (`SIGNATURE`), and cached by numba next to this file: the
+# model's `rhs(t, x, k, dx) -> int` and `crossings(t, x, k, g) -> int` come in as first-class
+# function arguments of `native.function_type()` (see native.py). The method and its step-size
+# control follow Dormand & Prince (1980) and Hairer, Norsett & Wanner, Solving Ordinary
+# Differential Equations I, sections II.4-II.6 (DOPRI5: PI control, dense output of order 4,
+# stiffness detection).
+#
+# `info` entries 9 (the stiffness count) and, if present, 10 (the controller's last error) are
+# also read on entry: a call that continues after status 2 then steps exactly as one call would.
+# `work` rows: 0..4 the dense-output coefficients of the last accepted step, 5..11 the stages
+# k1..k7, 12 the stage argument (after a step: the argument of stage 6), 13 the new state.
+import math
+
+import numpy as np
+from numba import njit, types
+
+from compiler.runtime.native import function_type
+
+WORK_ROWS = 14
+_DP_K1, _DP_K2, _DP_K3, _DP_K4, _DP_K5, _DP_K6, _DP_K7 = 5, 6, 7, 8, 9, 10, 11
+_DP_YS, _DP_Y1 = 12, 13
+
+_DP_C2, _DP_C3, _DP_C4, _DP_C5 = 1.0 / 5.0, 3.0 / 10.0, 4.0 / 5.0, 8.0 / 9.0
+_DP_A21 = 1.0 / 5.0
+_DP_A31, _DP_A32 = 3.0 / 40.0, 9.0 / 40.0
+_DP_A41, _DP_A42, _DP_A43 = 44.0 / 45.0, -56.0 / 15.0, 32.0 / 9.0
+_DP_A51, _DP_A52 = 19372.0 / 6561.0, -25360.0 / 2187.0
+_DP_A53, _DP_A54 = 64448.0 / 6561.0, -212.0 / 729.0
+_DP_A61, _DP_A62, _DP_A63 = 9017.0 / 3168.0, -355.0 / 33.0, 46732.0 / 5247.0
+_DP_A64, _DP_A65 = 49.0 / 176.0, -5103.0 / 18656.0
+# fifth-order weights (= row 7 of A, first same as last)
+_DP_B1, _DP_B3, _DP_B4 = 35.0 / 384.0, 500.0 / 1113.0, 125.0 / 192.0
+_DP_B5, _DP_B6 = -2187.0 / 6784.0, 11.0 / 84.0
+# fifth- minus fourth-order weights: the local error estimate
+_DP_E1, _DP_E3, _DP_E4 = 71.0 / 57600.0, -71.0 / 16695.0, 71.0 / 1920.0
+_DP_E5, _DP_E6, _DP_E7 = -17253.0 / 339200.0, 22.0 / 525.0, -1.0 / 40.0
+# dense output (Hairer's contd5)
+_DP_D1, _DP_D3 = -12715105075.0 / 11282082432.0, 87487479700.0 / 32700410799.0
+_DP_D4, _DP_D5 = -10690763975.0 / 1880347072.0, 701980252875.0 / 199316789632.0
+_DP_D6, _DP_D7 = -1453857185.0 / 822651844.0, 69997945.0 / 29380423.0
+
+_DP_SAFE, _DP_FACMIN, _DP_FACMAX, _DP_BETA = 0.9, 0.2, 10.0, 0.04
+_DP_EXPO1 = 0.2 - 0.75 * _DP_BETA
+_DP_CONTINUE = -99  # internal: no reason to return after this step
+
+
+def _signature():
+    """int64(rhs, crossings, t, x, t_bound, k, rtol, atol, h, times, j, out, frozen, watch,
+    ops, eps, max_steps, stiff_check, work, info); arrays passed to rhs are C-contiguous."""
+    f8, i8, fn = types.float64, types.int64, function_type()
+    c1, c2, a1, a2, i1 = f8[::1], f8[:, ::1], f8[:], f8[:, :], i8[:]
+    return i8(fn, fn, f8, c1, f8, c1, f8, a1, f8, a1, i8, a2, i1, i1, i1, f8, i8, i8, c2, a1)
+
+
+SIGNATURE = _signature()
+
+
+@njit(cache=True)
+def _dp_call_rhs(rhs, t, y, k, dx, info):
+    """dx := rhs(t, y); count the call; on a nonzero code note it and the time."""
+    code = rhs(t, y, k, dx)
+    info[6] += 1
+    if code != 0:
+        info[7] = code
+        info[8] = t
+    return code
+
+
+@njit(cache=True)
+def _dp_initial_step(rhs, t, x, k, rtol, atol, hmax, work, info):
+    """Hairer's hinit for order 5 from f0 = work[k1] (one rhs call); 0.0 if rhs failed."""
+    n = x.shape[0]
+    k1, ys, f1 = work[_DP_K1], work[_DP_YS], work[_DP_K2]
+    dnf = 0.0
+    dny = 0.0
+    for i in range(n):
+        sk = atol[i] + rtol * abs(x[i])
+        dnf += (k1[i] / sk) ** 2
+        dny += (x[i] / sk) ** 2
+    h = 1e-6 if (dnf <= 1e-10 or dny <= 1e-10) else 0.01 * math.sqrt(dny / dnf)
+    h = min(h, hmax)
+    for i in range(n):
+        ys[i] = x[i] + h * k1[i]
+    if _dp_call_rhs(rhs, t + h, ys, k, f1, info) != 0:
+        return 0.0
+    der2 = 0.0
+    for i in range(n):
+        sk = atol[i] + rtol * abs(x[i])
+        der2 += ((f1[i] - k1[i]) / sk) ** 2
+    der12 = max(math.sqrt(der2) / h, math.sqrt(dnf))
+    if not math.isfinite(der12):
+        return 1e-3 * h
+    h1 = max(1e-6, 1e-3 * h) if der12 <= 1e-15 else (0.01 / der12) ** 0.2
+    return min(100.0 * h, h1, hmax)
+
+
+@njit(cache=True)
+def _dp_trial_step(rhs, t, h, t_new, x, k, work, info):
+    """Stages k2..k7 and the new state work[y1] of one step from (t, x) with k1 given; the
+    last two stages are taken at t_new (= t + h up to rounding). Returns rhs's code."""
+    n = x.shape[0]
+    k1, k2, k3, k4 = work[_DP_K1], work[_DP_K2], work[_DP_K3], work[_DP_K4]
+    k5, k6, k7 = work[_DP_K5], work[_DP_K6], work[_DP_K7]
+    ys, y1 = work[_DP_YS], work[_DP_Y1]
+    for i in range(n):
+        ys[i] = x[i] + h * _DP_A21 * k1[i]
+    if _dp_call_rhs(rhs, t + _DP_C2 * h, ys, k, k2, info) != 0:
+        return 1
+    for i in range(n):
+        ys[i] = x[i] + h * (_DP_A31 * k1[i] + _DP_A32 * k2[i])
+    if _dp_call_rhs(rhs, t + _DP_C3 * h, ys, k, k3, info) != 0:
+        return 1
+    for i in range(n):
+        ys[i] = x[i] + h * (_DP_A41 * k1[i] + _DP_A42 * k2[i] + _DP_A43 * k3[i])
+    if _dp_call_rhs(rhs, t + _DP_C4 * h, ys, k, k4, info) != 0:
+        return 1
+    for i in range(n):
+        ys[i] = x[i] + h * (_DP_A51 * k1[i] + _DP_A52 * k2[i] + _DP_A53 * k3[i]
+                            + _DP_A54 * k4[i])
+    if _dp_call_rhs(rhs, t + _DP_C5 * h, ys, k, k5, info) != 0:
+        return 1
+    for i in range(n):
+        ys[i] = x[i] + h * (_DP_A61 * k1[i] + _DP_A62 * k2[i] + _DP_A63 * k3[i]
+                            + _DP_A64 * k4[i] + _DP_A65 * k5[i])
+    if _dp_call_rhs(rhs, t_new, ys, k, k6, info) != 0:
+        return 1
+    for i in range(n):
+        y1[i] = x[i] + h * (_DP_B1 * k1[i] + _DP_B3 * k3[i] + _DP_B4 * k4[i]
+                            + _DP_B5 * k5[i] + _DP_B6 * k6[i])
+    if _dp_call_rhs(rhs, t_new, y1, k, k7, info) != 0:
+        return 1
+    return 0
+
+
+@njit(cache=True)
+def _dp_error_norm(h, x, rtol, atol, work):
+    """RMS of the scaled local error estimate; NaN when the new state is not finite."""
+    n = x.shape[0]
+    if n == 0:
+        return 0.0
+    k1, k3, k4 = work[_DP_K1], work[_DP_K3], work[_DP_K4]
+    k5, k6, k7, y1 = work[_DP_K5], work[_DP_K6], work[_DP_K7], work[_DP_Y1]
+    s = 0.0
+    for i in range(n):
+        e = h * (_DP_E1 * k1[i] + _DP_E3 * k3[i] + _DP_E4 * k4[i] + _DP_E5 * k5[i]
+                 + _DP_E6 * k6[i] + _DP_E7 * k7[i])
+        sk = atol[i] + rtol * max(abs(x[i]), abs(y1[i]))
+        s += (e / sk) ** 2 + 0.0 * y1[i]  # 0*inf and 0*nan are nan
+    return math.sqrt(s / n)
+
+
+@njit(cache=True)
+def _dp_dense_coefficients(h, x, work):
+    """Rows 0..4 := the dense-output coefficients of the step of size h from x to work[y1]."""
+    n = x.shape[0]
+    k1, k3, k4 = work[_DP_K1], work[_DP_K3], work[_DP_K4]
+    k5, k6, k7, y1 = work[_DP_K5], work[_DP_K6], work[_DP_K7], work[_DP_Y1]
+    for i in range(n):
+        dy = y1[i] - x[i]
+        bspl = h * k1[i] - dy
+        work[0, i] = x[i]
+        work[1, i] = dy
+        work[2, i] = bspl
+        work[3, i] = dy - h * k7[i] - bspl
+        work[4, i] = h * (_DP_D1 * k1[i] + _DP_D3 * k3[i] + _DP_D4 * k4[i] + _DP_D5 * k5[i]
+                          + _DP_D6 * k6[i] + _DP_D7 * k7[i])
+
+
+@njit(cache=True)
+def _dp_record(t_old, t_new, work, times, j, out):
+    """Fill out[i] for times[j..] <= t_new from the dense rows; returns the next j."""
+    n = work.shape[1]
+    h = t_new - t_old
+    while j < times.shape[0] and times[j] <= t_new:
+        if times[j] == t_new:
+            for c in range(n):
+                out[j, c] = work[_DP_Y1, c]
+        else:
+            th = (times[j] - t_old) / h
+            th1 = 1.0 - th
+            for c in range(n):
+                out[j, c] = work[0, c] + th * (work[1, c] + th1 * (
+                    work[2, c] + th * (work[3, c] + th1 * work[4, c])))
+        j += 1
+    return j
+
+
+@njit(cache=True)
+def _dp_relation_changed(crossings, t, y, k, g, frozen, watch, ops, eps, info):
+    """1 if a watched relation's truth at (t, y) differs from frozen (beyond eps), else 0;
+    -1 if crossings returned a nonzero code (noted in info)."""
+    code = crossings(t, y, k, g)
+    if code != 0:
+        info[7] = code
+        info[8] = t
+        return -1
+    for w in range(watch.shape[0]):
+        i = watch[w]
+        v = g[i]
+        op = ops[i]
+        if op == 0:
+            truth = v < 0.0
+        elif op == 1:
+            truth = v <= 0.0
+        elif op == 2:
+            truth = v > 0.0
+        else:
+            truth = v >= 0.0
+        if (1 if truth else 0) != frozen[i] and abs(v) > eps:
+            return 1
+    return 0
+
+
+@njit(cache=True)
+def _dp_stiffness_ratio(h, work):
+    """Hairer's estimate h*|lambda| = h*|k7 - k6| / |y1 - y(stage 6)|; 0 if undefined."""
+    num = 0.0
+    den = 0.0
+    for i in range(work.shape[1]):
+        num += (work[_DP_K7, i] - work[_DP_K6, i]) ** 2
+        den += (work[_DP_Y1, i] - work[_DP_YS, i]) ** 2
+    return h * math.sqrt(num / den) if den > 0.0 else 0.0
+
+
+@njit(cache=True)
+def _dp_all_finite(v):
+    for i in range(v.shape[0]):
+        if not math.isfinite(v[i]):
+            return False
+    return True
+
+
+@njit(cache=True)
+def _dp_finish(status, t, h, t_old, j, accepted, rejected, iasti, info):
+    info[0] = t
+    info[1] = h
+    info[2] = t_old
+    info[3] = j
+    info[4] = accepted
+    info[5] = rejected
+    info[9] = iasti
+    return status
+
+
+@njit(cache=True)
+def _dp_carried_facold(info):
+    """The PI controller's previous error from info[10] (if info has it and it is sane), so
+    that a call continuing after status 2 steps exactly as one call would; else 1e-4."""
+    if info.shape[0] > 10 and 1e-4 <= info[10] <= 1.0:
+        return info[10]
+    return 1e-4
+
+
+@njit(SIGNATURE, cache=True)
+def integrate(rhs, crossings, t, x, t_bound, k, rtol, atol, h, times, j, out, frozen, watch,
+              ops, eps, max_steps, stiff_check, work, info):
+    """Integrate from (t, x) towards t_bound; see the module and native.py for the contract.
+    Returns 0 t_bound reached, 1 a watched relation changed in the last step (its outputs not
+    recorded), 2 max_steps accepted steps (max_steps <= 0: no limit), 3 stiff, -1 rhs or
+    crossings failed or the solution is not finite, -2 step size underflow."""
+    n = x.shape[0]
+    iasti = 0
+    if stiff_check > 0 and math.isfinite(info[9]) and 0.0 <= info[9] < 1e9:
+        iasti = int(info[9])  # a stiffness count carried over from the previous call
+    for c in range(6, 9):
+        info[c] = 0.0
+    if t >= t_bound:
+        return _dp_finish(0, t, h, t, j, 0, 0, iasti, info)
+    check_relations = frozen.shape[0] > 0 and watch.shape[0] > 0
+    g = np.empty(frozen.shape[0])
+    k1, k7, y1 = work[_DP_K1], work[_DP_K7], work[_DP_Y1]
+    if _dp_call_rhs(rhs, t, x, k, k1, info) != 0:
+        return _dp_finish(-1, t, h, t, j, 0, 0, iasti, info)
+    if not _dp_all_finite(k1):
+        info[7] = -1.0
+        info[8] = t
+        return _dp_finish(-1, t, h, t, j, 0, 0, iasti, info)
+    if h <= 0.0:
+        h = _dp_initial_step(rhs, t, x, k, rtol, atol, t_bound - t, work, info)
+        if info[7] != 0.0:
+            return _dp_finish(-1, t, h, t, j, 0, 0, iasti, info)
+    h = min(h, t_bound - t)
+    accepted = 0
+    rejected = 0
+    nonsti = 0
+    facold = _dp_carried_facold(info)
+    reject = False
+    nonfinite = False
+    t_old = t
+    while True:
+        if h < 1e-14 * max(1.0, abs(t)):
+            if nonfinite:
+                info[7] = -1.0
+                info[8] = t
+                return _dp_finish(-1, t, h, t_old, j, accepted, rejected, iasti, info)
+            info[8] = t
+            return _dp_finish(-2, t, h, t_old, j, accepted, rejected, iasti, info)
+        h_proposed = h
+        last = t + 1.01 * h >= t_bound
+        if last:
+            h = t_bound - t
+            t_new = t_bound
+        else:
+            t_new = t + h
+        if _dp_trial_step(rhs, t, h, t_new, x, k, work, info) != 0:
+            return _dp_finish(-1, t, h_proposed, t_old, j, accepted, rejected, iasti, info)
+        err = _dp_error_norm(h, x, rtol, atol, work)
+        if not math.isfinite(err):
+            nonfinite = True
+            reject = True
+            rejected += 1
+            h = _DP_FACMIN * h
+            continue
+        nonfinite = False
+        fac11 = err ** _DP_EXPO1
+        if err > 1.0:
+            h = h / min(1.0 / _DP_FACMIN, fac11 / _DP_SAFE)
+            reject = True
+            rejected += 1
+            continue
+        # accepted
+        fac = max(1.0 / _DP_FACMAX, min(1.0 / _DP_FACMIN, fac11 / facold ** _DP_BETA / _DP_SAFE))
+        h_new = h / fac
+        if reject:
+            h_new = min(h_new, h)
+        reject = False
+        facold = max(err, 1e-4)
+        if info.shape[0] > 10:
+            info[10] = facold
+        if last:
+            h_new = max(h_new, h_proposed)
+        accepted += 1
+        changed = 0
+        if check_relations:
+            changed = _dp_relation_changed(crossings, t_new, y1, k, g, frozen, watch, ops, eps, info)
+            if changed < 0:
+                return _dp_finish(-1, t, h_new, t_old, j, accepted - 1, rejected, iasti, info)
+        stiff = False
+        if stiff_check > 0 and (accepted % stiff_check == 0 or iasti > 0):
+            if _dp_stiffness_ratio(h, work) > 3.25:
+                nonsti = 0
+                iasti += 1
+                stiff = iasti >= 15
+            else:
+                nonsti += 1
+                if nonsti == 6:
+                    iasti = 0
+        status = _DP_CONTINUE
+        if changed:
+            status = 1
+        elif last:
+            status = 0
+        elif stiff:
+            status = 3
+        elif max_steps > 0 and accepted >= max_steps:
+            status = 2
+        outputs = changed == 0 and j < times.shape[0] and times[j] <= t_new
+        if outputs or status != _DP_CONTINUE:
+            _dp_dense_coefficients(h, x, work)
+        if outputs:
+            j = _dp_record(t, t_new, work, times, j, out)
+        for i in range(n):
+            x[i] = y1[i]
+            k1[i] = k7[i]
+        t_old = t
+        t = t_new
+        h = h_new
+        if status != _DP_CONTINUE:
+            return _dp_finish(status, t, h, t_old, j, accepted, rejected, iasti, info)
+
+
+def dense_eval(work, t_old, h, ts):
+    """States at the times ts (within [t_old, t_old + h]) from the dense rows 0..4 of work,
+    for the last accepted step [t_old, t_old + h] (h = info[0] - info[2]); shape (len(ts), n)."""
+    theta = ((np.asarray(ts, dtype=float).reshape(-1) - t_old) / h)[:, None]
+    theta1 = 1.0 - theta
+    r = np.asarray(work)[:5]
+    return r[0] + theta * (r[1] + theta1 * (r[2] + theta * (r[3] + theta1 * r[4])))
