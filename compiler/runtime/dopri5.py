@@ -43,6 +43,7 @@ _DP_D6, _DP_D7 = -1453857185.0 / 822651844.0, 69997945.0 / 29380423.0
 
 _DP_SAFE, _DP_FACMIN, _DP_FACMAX, _DP_BETA = 0.9, 0.2, 10.0, 0.04
 _DP_EXPO1 = 0.2 - 0.75 * _DP_BETA
+_DP_LOG_1EM4 = math.log(1e-4)
 _DP_CONTINUE = -99  # internal: no reason to return after this step
 
 
@@ -97,41 +98,43 @@ def _dp_initial_step(rhs, t, x, k, rtol, atol, hmax, work, info):
 
 
 @njit(cache=True)
-def _dp_trial_step(rhs, t, h, t_new, x, k, work, info):
-    """Stages k2..k7 and the new state work[y1] of one step from (t, x) with k1 given; the
-    last two stages are taken at t_new (= t + h up to rounding). Returns rhs's code."""
-    n = x.shape[0]
-    k1, k2, k3, k4 = work[_DP_K1], work[_DP_K2], work[_DP_K3], work[_DP_K4]
-    k5, k6, k7 = work[_DP_K5], work[_DP_K6], work[_DP_K7]
-    ys, y1 = work[_DP_YS], work[_DP_Y1]
-    for i in range(n):
-        ys[i] = x[i] + h * _DP_A21 * k1[i]
-    if _dp_call_rhs(rhs, t + _DP_C2 * h, ys, k, k2, info) != 0:
-        return 1
-    for i in range(n):
-        ys[i] = x[i] + h * (_DP_A31 * k1[i] + _DP_A32 * k2[i])
-    if _dp_call_rhs(rhs, t + _DP_C3 * h, ys, k, k3, info) != 0:
-        return 1
-    for i in range(n):
-        ys[i] = x[i] + h * (_DP_A41 * k1[i] + _DP_A42 * k2[i] + _DP_A43 * k3[i])
-    if _dp_call_rhs(rhs, t + _DP_C4 * h, ys, k, k4, info) != 0:
-        return 1
-    for i in range(n):
-        ys[i] = x[i] + h * (_DP_A51 * k1[i] + _DP_A52 * k2[i] + _DP_A53 * k3[i]
-                            + _DP_A54 * k4[i])
-    if _dp_call_rhs(rhs, t + _DP_C5 * h, ys, k, k5, info) != 0:
-        return 1
-    for i in range(n):
-        ys[i] = x[i] + h * (_DP_A61 * k1[i] + _DP_A62 * k2[i] + _DP_A63 * k3[i]
-                            + _DP_A64 * k4[i] + _DP_A65 * k5[i])
-    if _dp_call_rhs(rhs, t_new, ys, k, k6, info) != 0:
-        return 1
-    for i in range(n):
-        y1[i] = x[i] + h * (_DP_B1 * k1[i] + _DP_B3 * k3[i] + _DP_B4 * k4[i]
-                            + _DP_B5 * k5[i] + _DP_B6 * k6[i])
-    if _dp_call_rhs(rhs, t_new, y1, k, k7, info) != 0:
-        return 1
-    return 0
+def _dp_stage_argument(s, h, x, work, y):
+    """y := the argument of stage s+1 (s = 1..5), or the new state (s = 6), from x and the
+    stages k1..ks in work."""
+    w = work
+    for i in range(x.shape[0]):
+        k1, k2 = w[_DP_K1, i], w[_DP_K2, i]
+        if s == 1:
+            d = _DP_A21 * k1
+        elif s == 2:
+            d = _DP_A31 * k1 + _DP_A32 * k2
+        elif s == 3:
+            d = _DP_A41 * k1 + _DP_A42 * k2 + _DP_A43 * w[_DP_K3, i]
+        elif s == 4:
+            d = (_DP_A51 * k1 + _DP_A52 * k2 + _DP_A53 * w[_DP_K3, i]
+                 + _DP_A54 * w[_DP_K4, i])
+        elif s == 5:
+            d = (_DP_A61 * k1 + _DP_A62 * k2 + _DP_A63 * w[_DP_K3, i]
+                 + _DP_A64 * w[_DP_K4, i] + _DP_A65 * w[_DP_K5, i])
+        else:
+            d = (_DP_B1 * k1 + _DP_B3 * w[_DP_K3, i] + _DP_B4 * w[_DP_K4, i]
+                 + _DP_B5 * w[_DP_K5, i] + _DP_B6 * w[_DP_K6, i])
+        y[i] = x[i] + h * d
+
+
+@njit(cache=True)
+def _dp_stage_time(s, t, h, t_new):
+    """The time of stage s+1 (s = 1..6); the last two are taken at t_new (= t + h up to
+    rounding), so that the final stage is f(t_new, y_new) exactly."""
+    if s == 1:
+        return t + _DP_C2 * h
+    if s == 2:
+        return t + _DP_C3 * h
+    if s == 3:
+        return t + _DP_C4 * h
+    if s == 4:
+        return t + _DP_C5 * h
+    return t_new
 
 
 @njit(cache=True)
@@ -140,32 +143,30 @@ def _dp_error_norm(h, x, rtol, atol, work):
     n = x.shape[0]
     if n == 0:
         return 0.0
-    k1, k3, k4 = work[_DP_K1], work[_DP_K3], work[_DP_K4]
-    k5, k6, k7, y1 = work[_DP_K5], work[_DP_K6], work[_DP_K7], work[_DP_Y1]
+    w = work
     s = 0.0
     for i in range(n):
-        e = h * (_DP_E1 * k1[i] + _DP_E3 * k3[i] + _DP_E4 * k4[i] + _DP_E5 * k5[i]
-                 + _DP_E6 * k6[i] + _DP_E7 * k7[i])
-        sk = atol[i] + rtol * max(abs(x[i]), abs(y1[i]))
-        s += (e / sk) ** 2 + 0.0 * y1[i]  # 0*inf and 0*nan are nan
+        e = h * (_DP_E1 * w[_DP_K1, i] + _DP_E3 * w[_DP_K3, i] + _DP_E4 * w[_DP_K4, i]
+                 + _DP_E5 * w[_DP_K5, i] + _DP_E6 * w[_DP_K6, i] + _DP_E7 * w[_DP_K7, i])
+        y1 = w[_DP_Y1, i]
+        sk = atol[i] + rtol * max(abs(x[i]), abs(y1))
+        s += (e / sk) ** 2 + 0.0 * y1  # 0*inf and 0*nan are nan
     return math.sqrt(s / n)
 
 
 @njit(cache=True)
 def _dp_dense_coefficients(h, x, work):
     """Rows 0..4 := the dense-output coefficients of the step of size h from x to work[y1]."""
-    n = x.shape[0]
-    k1, k3, k4 = work[_DP_K1], work[_DP_K3], work[_DP_K4]
-    k5, k6, k7, y1 = work[_DP_K5], work[_DP_K6], work[_DP_K7], work[_DP_Y1]
-    for i in range(n):
-        dy = y1[i] - x[i]
-        bspl = h * k1[i] - dy
-        work[0, i] = x[i]
-        work[1, i] = dy
-        work[2, i] = bspl
-        work[3, i] = dy - h * k7[i] - bspl
-        work[4, i] = h * (_DP_D1 * k1[i] + _DP_D3 * k3[i] + _DP_D4 * k4[i] + _DP_D5 * k5[i]
-                          + _DP_D6 * k6[i] + _DP_D7 * k7[i])
+    w = work
+    for i in range(x.shape[0]):
+        dy = w[_DP_Y1, i] - x[i]
+        bspl = h * w[_DP_K1, i] - dy
+        w[0, i] = x[i]
+        w[1, i] = dy
+        w[2, i] = bspl
+        w[3, i] = dy - h * w[_DP_K7, i] - bspl
+        w[4, i] = h * (_DP_D1 * w[_DP_K1, i] + _DP_D3 * w[_DP_K3, i] + _DP_D4 * w[_DP_K4, i]
+                       + _DP_D5 * w[_DP_K5, i] + _DP_D6 * w[_DP_K6, i] + _DP_D7 * w[_DP_K7, i])
 
 
 @njit(cache=True)
@@ -188,14 +189,8 @@ def _dp_record(t_old, t_new, work, times, j, out):
 
 
 @njit(cache=True)
-def _dp_relation_changed(crossings, t, y, k, g, frozen, watch, ops, eps, info):
-    """1 if a watched relation's truth at (t, y) differs from frozen (beyond eps), else 0;
-    -1 if crossings returned a nonzero code (noted in info)."""
-    code = crossings(t, y, k, g)
-    if code != 0:
-        info[7] = code
-        info[8] = t
-        return -1
+def _dp_relation_changed(g, frozen, watch, ops, eps):
+    """1 if the truth of a watched relation (g_i op 0) differs from frozen, beyond eps."""
     for w in range(watch.shape[0]):
         i = watch[w]
         v = g[i]
@@ -222,6 +217,40 @@ def _dp_stiffness_ratio(h, work):
         num += (work[_DP_K7, i] - work[_DP_K6, i]) ** 2
         den += (work[_DP_Y1, i] - work[_DP_YS, i]) ** 2
     return h * math.sqrt(num / den) if den > 0.0 else 0.0
+
+
+@njit(cache=True)
+def _dp_stiffness_count(h, work, iasti, nonsti):
+    """Hairer's counters after a step: iasti steps with h*lambda > 3.25 (reset after 6
+    steps below it in a row), nonsti such steps below it."""
+    if _dp_stiffness_ratio(h, work) > 3.25:
+        return iasti + 1, 0
+    if nonsti + 1 == 6:
+        return 0, 6
+    return iasti, nonsti + 1
+
+
+@njit(cache=True)
+def _dp_accepted_step_size(h, log_err, log_facold, after_reject):
+    """The next step size after an accepted step (PI control): h / fac with fac =
+    err^expo1 / facold^beta / safe within [1/facmax, 1/facmin]; no growth after a rejection."""
+    fac = math.exp(_DP_EXPO1 * log_err - _DP_BETA * log_facold) / _DP_SAFE
+    h_new = h / max(1.0 / _DP_FACMAX, min(1.0 / _DP_FACMIN, fac))
+    return min(h_new, h) if after_reject else h_new
+
+
+@njit(cache=True)
+def _dp_status(changed, last, stiff, budget_spent):
+    """Why to return after an accepted step, by priority, or _DP_CONTINUE."""
+    if changed:
+        return 1
+    if last:
+        return 0
+    if stiff:
+        return 3
+    if budget_spent:
+        return 2
+    return _DP_CONTINUE
 
 
 @njit(cache=True)
@@ -270,7 +299,9 @@ def integrate(rhs, crossings, t, x, t_bound, k, rtol, atol, h, times, j, out, fr
         return _dp_finish(0, t, h, t, j, 0, 0, iasti, info)
     check_relations = frozen.shape[0] > 0 and watch.shape[0] > 0
     g = np.empty(frozen.shape[0])
-    k1, k7, y1 = work[_DP_K1], work[_DP_K7], work[_DP_Y1]
+    k1, k2, k3, k4 = work[_DP_K1], work[_DP_K2], work[_DP_K3], work[_DP_K4]
+    k5, k6, k7 = work[_DP_K5], work[_DP_K6], work[_DP_K7]
+    ys, y1 = work[_DP_YS], work[_DP_Y1]
     if _dp_call_rhs(rhs, t, x, k, k1, info) != 0:
         return _dp_finish(-1, t, h, t, j, 0, 0, iasti, info)
     if not _dp_all_finite(k1):
@@ -285,7 +316,7 @@ def integrate(rhs, crossings, t, x, t_bound, k, rtol, atol, h, times, j, out, fr
     accepted = 0
     rejected = 0
     nonsti = 0
-    facold = _dp_carried_facold(info)
+    log_facold = math.log(_dp_carried_facold(info))
     reject = False
     nonfinite = False
     t_old = t
@@ -304,7 +335,35 @@ def integrate(rhs, crossings, t, x, t_bound, k, rtol, atol, h, times, j, out, fr
             t_new = t_bound
         else:
             t_new = t + h
-        if _dp_trial_step(rhs, t, h, t_new, x, k, work, info) != 0:
+        # the stages, written out with rhs called here: a first-class function called from
+        # a helper, or from a loop over the stages, costs several times the call itself
+        _dp_stage_argument(1, h, x, work, ys)
+        ts, calls = t + _DP_C2 * h, 1
+        code = rhs(ts, ys, k, k2)
+        if code == 0:
+            _dp_stage_argument(2, h, x, work, ys)
+            ts, calls = t + _DP_C3 * h, 2
+            code = rhs(ts, ys, k, k3)
+        if code == 0:
+            _dp_stage_argument(3, h, x, work, ys)
+            ts, calls = t + _DP_C4 * h, 3
+            code = rhs(ts, ys, k, k4)
+        if code == 0:
+            _dp_stage_argument(4, h, x, work, ys)
+            ts, calls = t + _DP_C5 * h, 4
+            code = rhs(ts, ys, k, k5)
+        if code == 0:
+            _dp_stage_argument(5, h, x, work, ys)
+            ts, calls = t_new, 5
+            code = rhs(ts, ys, k, k6)
+        if code == 0:
+            _dp_stage_argument(6, h, x, work, y1)
+            calls = 6
+            code = rhs(ts, y1, k, k7)
+        info[6] += calls
+        if code != 0:
+            info[7] = code
+            info[8] = ts
             return _dp_finish(-1, t, h_proposed, t_old, j, accepted, rejected, iasti, info)
         err = _dp_error_norm(h, x, rtol, atol, work)
         if not math.isfinite(err):
@@ -314,48 +373,33 @@ def integrate(rhs, crossings, t, x, t_bound, k, rtol, atol, h, times, j, out, fr
             h = _DP_FACMIN * h
             continue
         nonfinite = False
-        fac11 = err ** _DP_EXPO1
-        if err > 1.0:
-            h = h / min(1.0 / _DP_FACMIN, fac11 / _DP_SAFE)
+        log_err = math.log(err) if err > 0.0 else -1e300
+        if err > 1.0:  # h / min(1/facmin, err^expo1 / safe)
+            h = h / min(1.0 / _DP_FACMIN, math.exp(_DP_EXPO1 * log_err) / _DP_SAFE)
             reject = True
             rejected += 1
             continue
-        # accepted
-        fac = max(1.0 / _DP_FACMAX, min(1.0 / _DP_FACMIN, fac11 / facold ** _DP_BETA / _DP_SAFE))
-        h_new = h / fac
-        if reject:
-            h_new = min(h_new, h)
+        h_new = _dp_accepted_step_size(h, log_err, log_facold, reject)
         reject = False
-        facold = max(err, 1e-4)
+        log_facold = max(log_err, _DP_LOG_1EM4)
         if info.shape[0] > 10:
-            info[10] = facold
+            info[10] = max(err, 1e-4)
         if last:
             h_new = max(h_new, h_proposed)
         accepted += 1
         changed = 0
         if check_relations:
-            changed = _dp_relation_changed(crossings, t_new, y1, k, g, frozen, watch, ops, eps, info)
-            if changed < 0:
+            code = crossings(t_new, y1, k, g)
+            if code != 0:
+                info[7] = code
+                info[8] = t_new
                 return _dp_finish(-1, t, h_new, t_old, j, accepted - 1, rejected, iasti, info)
+            changed = _dp_relation_changed(g, frozen, watch, ops, eps)
         stiff = False
         if stiff_check > 0 and (accepted % stiff_check == 0 or iasti > 0):
-            if _dp_stiffness_ratio(h, work) > 3.25:
-                nonsti = 0
-                iasti += 1
-                stiff = iasti >= 15
-            else:
-                nonsti += 1
-                if nonsti == 6:
-                    iasti = 0
-        status = _DP_CONTINUE
-        if changed:
-            status = 1
-        elif last:
-            status = 0
-        elif stiff:
-            status = 3
-        elif max_steps > 0 and accepted >= max_steps:
-            status = 2
+            iasti, nonsti = _dp_stiffness_count(h, work, iasti, nonsti)
+            stiff = iasti >= 15
+        status = _dp_status(changed, last, stiff, max_steps > 0 and accepted >= max_steps)
         outputs = changed == 0 and j < times.shape[0] and times[j] <= t_new
         if outputs or status != _DP_CONTINUE:
             _dp_dense_coefficients(h, x, work)
