@@ -38,7 +38,7 @@ def rhs(t, x, k, dx):
 @njit(SIGNATURE, cache=True)
 def crossings(t, x, k, g):
     g[0] = x[0]
-    return 0
+    return 7 if int(k[0]) == 0 else 0  # fails for the oscillator
 '''
 
 NO_INT = np.zeros(0, dtype=np.int64)
@@ -76,6 +76,15 @@ def test_harmonic_oscillator_matches_cos_sin_and_ends_exactly_at_t_bound(mod):
     assert np.max(np.abs(out - exact)) < 1e-6
     assert np.array_equal(out[-1], x)  # the output at the step end is the state itself
     assert info[6] == 1 + 1 + 6 * (info[4] + info[5])  # start, hinit, six per attempt
+
+
+def test_crossings_are_called_only_with_watched_relations(mod):
+    times = [0.0, 1.0]
+    status, x, _, _, info = run(mod, 0, [1.0, 0.0], 1.0, times)  # no relations: no call
+    assert status == 0
+    relations = (np.array([0]), np.array([0]), np.array([2]))
+    status, x, _, _, info = run(mod, 0, [1.0, 0.0], 1.0, times, relations=relations)
+    assert status == -1 and info[7] == 7 and info[0] == 0.0 and np.array_equal(x, [1.0, 0.0])
 
 
 def test_van_der_pol_matches_dop853_with_rk45_step_counts(mod):
