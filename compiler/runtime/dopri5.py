@@ -49,10 +49,12 @@ _DP_CONTINUE = -99  # internal: no reason to return after this step
 
 def _signature():
     """int64(rhs, crossings, t, x, t_bound, k, rtol, atol, h, times, j, out, frozen, watch,
-    ops, eps, max_steps, stiff_check, work, info); arrays passed to rhs are C-contiguous."""
+    ops, eps, max_steps, stiff_check, work, info): x and k are passed to rhs, so C-contiguous
+    (as is work); atol, times, frozen, watch, ops may be any (also read-only) arrays."""
     f8, i8, fn = types.float64, types.int64, function_type()
-    c1, c2, a1, a2, i1 = f8[::1], f8[:, ::1], f8[:], f8[:, :], i8[:]
-    return i8(fn, fn, f8, c1, f8, c1, f8, a1, f8, a1, i8, a2, i1, i1, i1, f8, i8, i8, c2, a1)
+    c1, c2, a1, a2 = f8[::1], f8[:, ::1], f8[:], f8[:, :]
+    r1, ri = types.Array(f8, 1, "A", readonly=True), types.Array(i8, 1, "A", readonly=True)
+    return i8(fn, fn, f8, c1, f8, c1, f8, r1, f8, r1, i8, a2, ri, ri, ri, f8, i8, i8, c2, a1)
 
 
 SIGNATURE = _signature()
