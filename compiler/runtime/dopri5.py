@@ -1,11 +1,12 @@
 """The native explicit integrator: Dormand-Prince 5(4), dense output, relations, stiffness."""
-# `integrate` runs whole integration segments in machine code. It is compiled once for all
-# models, eagerly for one signature (`SIGNATURE`), and cached by numba next to this file: the
-# model's `rhs(t, x, k, dx) -> int` and `crossings(t, x, k, g) -> int` come in as first-class
-# function arguments of `native.function_type()` (see native.py). The method and its step-size
-# control follow Dormand & Prince (1980) and Hairer, Norsett & Wanner, Solving Ordinary
-# Differential Equations I, sections II.4-II.6 (DOPRI5: PI control, dense output of order 4,
-# stiffness detection).
+# `integrate` runs whole integration segments in machine code. Its compiled body
+# (`integrate_addresses`) is compiled once for all models, eagerly for one signature
+# (`SIGNATURE`), and cached by numba next to this file; the model's `rhs(t, x, k, dx) -> int`
+# and `crossings(t, x, k, g) -> int` (numba functions compiled for native.signature()) come
+# in as their machine addresses and are called as first-class functions of
+# native.function_type(). The method and its step-size control follow Dormand & Prince
+# (1980) and Hairer, Norsett & Wanner, Solving Ordinary Differential Equations I, sections
+# II.4-II.6 (DOPRI5: PI control, dense output of order 4, stiffness detection).
 #
 # `info` entries 9 (the stiffness count) and, if present, 10 (the controller's last error) are
 # also read on entry: a call that continues after status 2 then steps exactly as one call would.
@@ -15,8 +16,10 @@ import math
 
 import numpy as np
 from numba import njit, types
+from numba.core import cgutils
+from numba.extending import intrinsic
 
-from compiler.runtime.native import function_type
+from compiler.runtime import native
 
 WORK_ROWS = 14
 _DP_K1, _DP_K2, _DP_K3, _DP_K4, _DP_K5, _DP_K6, _DP_K7 = 5, 6, 7, 8, 9, 10, 11
@@ -48,16 +51,33 @@ _DP_CONTINUE = -99  # internal: no reason to return after this step
 
 
 def _signature():
-    """int64(rhs, crossings, t, x, t_bound, k, rtol, atol, h, times, j, out, frozen, watch,
-    ops, eps, max_steps, stiff_check, work, info): x and k are passed to rhs, so C-contiguous
-    (as is work); atol, times, frozen, watch, ops may be any (also read-only) arrays."""
-    f8, i8, fn = types.float64, types.int64, function_type()
+    """int64(rhs_c, rhs_jit, crossings_c, crossings_jit, t, x, t_bound, k, rtol, atol, h,
+    times, j, out, frozen, watch, ops, eps, max_steps, stiff_check, work, info), the model
+    functions as their two addresses (see function_addresses); x and k are passed to rhs, so
+    C-contiguous (as is work); atol, times, frozen, watch, ops may be any (also read-only)."""
+    f8, i8 = types.float64, types.int64
     c1, c2, a1, a2 = f8[::1], f8[:, ::1], f8[:], f8[:, :]
     r1, ri = types.Array(f8, 1, "A", readonly=True), types.Array(i8, 1, "A", readonly=True)
-    return i8(fn, fn, f8, c1, f8, c1, f8, r1, f8, r1, i8, a2, ri, ri, ri, f8, i8, i8, c2, a1)
+    return i8(i8, i8, i8, i8, f8, c1, f8, c1, f8, r1, f8, r1, i8, a2, ri, ri, ri, f8, i8, i8,
+              c2, a1)
 
 
 SIGNATURE = _signature()
+_DP_FUNCTION = native.function_type()
+
+
+@intrinsic
+def _dp_function(typingctx, c_addr, jit_addr):
+    """The first-class model function (native.function_type()) at the given addresses.
+    numba's own conversion of a dispatcher argument costs ~30 us per argument and call."""
+    def codegen(context, builder, signature, args):
+        fn = cgutils.create_struct_proxy(_DP_FUNCTION)(context, builder)
+        voidptr = context.get_value_type(types.voidptr)
+        fn.c_addr = builder.inttoptr(args[0], voidptr)
+        fn.py_addr = voidptr(None)
+        fn.jit_addr = builder.inttoptr(args[1], voidptr)
+        return fn._getvalue()
+    return _DP_FUNCTION(types.int64, types.int64), codegen
 
 
 @njit(cache=True)
@@ -285,12 +305,15 @@ def _dp_carried_facold(info):
 
 
 @njit(SIGNATURE, cache=True)
-def integrate(rhs, crossings, t, x, t_bound, k, rtol, atol, h, times, j, out, frozen, watch,
-              ops, eps, max_steps, stiff_check, work, info):
+def integrate_addresses(rhs_c, rhs_jit, crossings_c, crossings_jit, t, x, t_bound, k, rtol,
+                        atol, h, times, j, out, frozen, watch, ops, eps, max_steps,
+                        stiff_check, work, info):
     """Integrate from (t, x) towards t_bound; see the module and native.py for the contract.
     Returns 0 t_bound reached, 1 a watched relation changed in the last step (its outputs not
     recorded), 2 max_steps accepted steps (max_steps <= 0: no limit), 3 stiff, -1 rhs or
     crossings failed or the solution is not finite, -2 step size underflow."""
+    rhs = _dp_function(rhs_c, rhs_jit)
+    crossings = _dp_function(crossings_c, crossings_jit)
     n = x.shape[0]
     iasti = 0
     if stiff_check > 0 and math.isfinite(info[9]) and 0.0 <= info[9] < 1e9:
@@ -415,6 +438,33 @@ def integrate(rhs, crossings, t, x, t_bound, k, rtol, atol, h, times, j, out, fr
         h = h_new
         if status != _DP_CONTINUE:
             return _dp_finish(status, t, h, t_old, j, accepted, rejected, iasti, info)
+
+
+_ADDRESSES: dict = {}  # id(model function) -> (function, cfunc wrapper address, jit address)
+
+
+def function_addresses(fn):
+    """(cfunc wrapper address, jit address) of a numba function compiled for
+    native.signature(); looked up once per function and process."""
+    hit = _ADDRESSES.get(id(fn))
+    if hit is None or hit[0] is not fn:
+        from numba.experimental.function_type import _get_jit_address, _get_wrapper_address
+
+        sig = native.signature()
+        hit = (fn, _get_wrapper_address(fn, sig), _get_jit_address(fn, sig))
+        _ADDRESSES[id(fn)] = hit
+    return hit[1], hit[2]
+
+
+def integrate(rhs, crossings, t, x, t_bound, k, rtol, atol, h, times, j, out, frozen, watch,
+              ops, eps, max_steps, stiff_check, work, info) -> int:
+    """integrate_addresses with the model functions rhs and crossings themselves (numba
+    dispatchers compiled for native.signature()); see the module for the contract."""
+    rhs_c, rhs_jit = function_addresses(rhs)
+    crossings_c, crossings_jit = function_addresses(crossings)
+    return integrate_addresses(rhs_c, rhs_jit, crossings_c, crossings_jit, t, x, t_bound, k,
+                               rtol, atol, h, times, j, out, frozen, watch, ops, eps,
+                               max_steps, stiff_check, work, info)
 
 
 def dense_eval(work, t_old, h, ts):
