@@ -120,6 +120,24 @@ def _dp_initial_step(rhs, t, x, k, rtol, atol, hmax, work, info):
 
 
 @njit(cache=True)
+def _dp_start(rhs, t, x, k, rtol, atol, h, t_bound, work, info):
+    """work[k1] := rhs(t, x) (first same as last within the call, recomputed per call); the
+    first step size: h if positive, else Hairer's choice, at most t_bound - t. -1.0 if rhs
+    failed or its derivative is not finite (noted in info)."""
+    if _dp_call_rhs(rhs, t, x, k, work[_DP_K1], info) != 0:
+        return -1.0
+    if not _dp_all_finite(work[_DP_K1]):
+        info[7] = -1.0
+        info[8] = t
+        return -1.0
+    if not h > 0.0:  # also NaN
+        h = _dp_initial_step(rhs, t, x, k, rtol, atol, t_bound - t, work, info)
+        if info[7] != 0.0:
+            return -1.0
+    return min(h, t_bound - t)
+
+
+@njit(cache=True)
 def _dp_stage_argument(s, h, x, work, y):
     """y := the argument of stage s+1 (s = 1..5), or the new state (s = 6), from x and the
     stages k1..ks in work."""
@@ -327,17 +345,9 @@ def integrate_addresses(rhs_c, rhs_jit, crossings_c, crossings_jit, t, x, t_boun
     k1, k2, k3, k4 = work[_DP_K1], work[_DP_K2], work[_DP_K3], work[_DP_K4]
     k5, k6, k7 = work[_DP_K5], work[_DP_K6], work[_DP_K7]
     ys, y1 = work[_DP_YS], work[_DP_Y1]
-    if _dp_call_rhs(rhs, t, x, k, k1, info) != 0:
-        return _dp_finish(-1, t, h, t, j, 0, 0, iasti, info)
-    if not _dp_all_finite(k1):
-        info[7] = -1.0
-        info[8] = t
-        return _dp_finish(-1, t, h, t, j, 0, 0, iasti, info)
-    if h <= 0.0:
-        h = _dp_initial_step(rhs, t, x, k, rtol, atol, t_bound - t, work, info)
-        if info[7] != 0.0:
-            return _dp_finish(-1, t, h, t, j, 0, 0, iasti, info)
-    h = min(h, t_bound - t)
+    h = _dp_start(rhs, t, x, k, rtol, atol, h, t_bound, work, info)
+    if h < 0.0:
+        return _dp_finish(-1, t, 0.0, t, j, 0, 0, iasti, info)
     accepted = 0
     rejected = 0
     nonsti = 0
@@ -346,7 +356,7 @@ def integrate_addresses(rhs_c, rhs_jit, crossings_c, crossings_jit, t, x, t_boun
     nonfinite = False
     t_old = t
     while True:
-        if h < 1e-14 * max(1.0, abs(t)):
+        if not h >= 1e-14 * max(1.0, abs(t)):
             if nonfinite:
                 info[7] = -1.0
                 info[8] = t
