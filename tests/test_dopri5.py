@@ -69,8 +69,12 @@ def run(mod, model, x0, t_bound, times, rtol=1e-6, atol=1e-6, h=0.0, j=1, t0=0.0
 
 def test_harmonic_oscillator_matches_cos_sin_and_ends_exactly_at_t_bound(mod):
     times = np.linspace(0.0, 10.0, 101)
-    status, x, out, _, info = run(mod, 0, [1.0, 0.0], 10.0, times, rtol=1e-8, atol=1e-10)
+    status, x, out, work, info = run(mod, 0, [1.0, 0.0], 10.0, times, rtol=1e-8, atol=1e-10)
     assert status == 0
+    t_old, h = info[2], info[0] - info[2]  # the dense rows hold the last step on any return
+    start, end = dense_eval(work, t_old, h, [t_old, info[0]])
+    assert np.max(np.abs(start - [math.cos(t_old), -math.sin(t_old)])) < 1e-6
+    assert np.max(np.abs(end - x)) < 1e-14
     assert info[0] == 10.0 and info[2] < 10.0 and int(info[3]) == len(times)
     exact = np.column_stack([np.cos(times), -np.sin(times)])
     assert np.max(np.abs(out - exact)) < 1e-6
