@@ -163,21 +163,6 @@ def _dp_stage_argument(s, h, x, work, y):
 
 
 @njit(cache=True)
-def _dp_stage_time(s, t, h, t_new):
-    """The time of stage s+1 (s = 1..6); the last two are taken at t_new (= t + h up to
-    rounding), so that the final stage is f(t_new, y_new) exactly."""
-    if s == 1:
-        return t + _DP_C2 * h
-    if s == 2:
-        return t + _DP_C3 * h
-    if s == 3:
-        return t + _DP_C4 * h
-    if s == 4:
-        return t + _DP_C5 * h
-    return t_new
-
-
-@njit(cache=True)
 def _dp_error_norm(h, x, rtol, atol, work):
     """RMS of the scaled local error estimate; NaN when the new state is not finite."""
     n = x.shape[0]
