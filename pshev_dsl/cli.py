@@ -31,7 +31,9 @@ def _simulate_options(p):
     p.add_argument("--stop", type=float, help="stop time (default: experiment annotation or 1)")
     p.add_argument("--interval", type=float, help="output interval")
     p.add_argument("--tolerance", type=float, help="relative tolerance of the integrator")
-    p.add_argument("--method", help="RK45, DOP853, BDF, Radau or LSODA")
+    p.add_argument("--method", help="auto (default: DOPRI5 if the model compiles natively, "
+                   "else LSODA), DOPRI5 (compiled, numba), RK45, RK23, DOP853, BDF, Radau "
+                   "or LSODA")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="override a parameter (repeatable)")
     p.add_argument("--out", help="write the result as CSV to this file")

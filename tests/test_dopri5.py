@@ -62,7 +62,7 @@ def run(mod, model, x0, t_bound, times, rtol=1e-6, atol=1e-6, h=0.0, j=1, t0=0.0
     work = np.zeros((WORK_ROWS, len(x)))
     info = np.zeros(11) if info is None else info
     status = integrate(mod.rhs, mod.crossings, t0, x, t_bound, np.array([float(model)]),
-                       rtol, np.full(len(x), atol), h, times, j, out, frozen, watch, ops, 0.0,
+                       rtol, np.full(len(x), atol), h, math.inf, times, j, out, frozen, watch, ops, 0.0,
                        max_steps, stiff_check, work, info)
     return status, x, out, work, info
 

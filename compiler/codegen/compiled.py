@@ -72,6 +72,8 @@ class CompiledModel:
     code: bytes = field(default=b"", repr=False)  # marshalled code object of `source`
     python_tag: str = ""  # sys.implementation.cache_tag the code was marshalled with
     version: str = ""  # code generator version
+    native_source: str = ""  # numba rhs/crossings (compiler/codegen/emit_native.py), or ''
+    native_problem: str = ""  # why there is no native source ('' when there is)
 
     @property
     def n_output_values(self) -> int:

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import sympy
 
-from compiler.codegen import events
+from compiler.codegen import emit_native, events
 from compiler.codegen.cache import VERSION
 from compiler.codegen.differentiate import differentiate
 from compiler.codegen.compiled import CompiledModel, marshal_code
@@ -256,6 +256,7 @@ class Generator:
         lines = [HEADER.format(version=VERSION, name=self.causal.name, prelude=SCALAR_PRELUDE,
                                systems=systems, params=params)]
         lines += self.parameters_function(params)
+        bind_at = len(lines)
         lines.append("def bind(p):")
         ind = "    "
         if prog.knowns:
@@ -277,6 +278,8 @@ class Generator:
         lines += self.relation_functions(em, ind)
         event_lines, event_names = self.event_code.functions(em, ind)
         lines += event_lines
+        lines += self.native_functions(em, lines[bind_at:], ind)
+        event_names = tuple(event_names) + (("native_knowns",) if self.native_source else ())
         lines.append(f"{ind}return {{'starts': starts, 'rhs': rhs, 'outputs': outputs, "
                      + "".join(f"'{n}': {n}, " for n in event_names) +
                      f"'jac': jac, 'init_direct': init_direct, "
@@ -284,6 +287,19 @@ class Generator:
                      f"'outputs_many': outputs_many, 'init_residuals_many': init_residuals_many, "
                      f"'time_events': time_events}}")
         return "\n".join(lines) + "\n"
+
+    def native_functions(self, em, bind_lines, ind) -> list[str]:
+        """The numba rhs/crossings (self.native_source) and the bind closure that fills their
+        knowns array; nothing, with the reason in self.native_problem, when there is no
+        native form."""
+        self.native_source, self.native_problem = "", ""
+        try:
+            names = emit_native.bind_locals(bind_lines + [f"{ind}return None"])
+            self.native_source, free = emit_native.functions(self, em, names)
+        except (Unsupported, CodegenError) as e:
+            self.native_problem = str(e) or type(e).__name__
+            return []
+        return [f"{ind}def native_knowns():", f"{ind}    return [{', '.join(free)}]"]
 
     def unpack_states(self, em, ind) -> list[str]:
         n = len(self.prog.states)
@@ -439,7 +455,8 @@ class Generator:
             experiment=(float(exp.start_time), float(exp.stop_time),
                         None if exp.interval is None else float(exp.interval),
                         float(exp.tolerance)),
-            code=code, python_tag=tag, version=VERSION)
+            code=code, python_tag=tag, version=VERSION,
+            native_source=self.native_source, native_problem=self.native_problem)
 
     def state_spans(self) -> tuple:
         out = []

@@ -52,14 +52,14 @@ _DP_CONTINUE = -99  # internal: no reason to return after this step
 
 def _signature():
     """int64(rhs_c, rhs_jit, crossings_c, crossings_jit, t, x, t_bound, k, rtol, atol, h,
-    times, j, out, frozen, watch, ops, eps, max_steps, stiff_check, work, info), the model
+    hmax, times, j, out, frozen, watch, ops, eps, max_steps, stiff_check, work, info), the model
     functions as their two addresses (see function_addresses); x and k are passed to rhs, so
     C-contiguous (as is work); atol, times, frozen, watch, ops may be any (also read-only)."""
     f8, i8 = types.float64, types.int64
     c1, c2, a1, a2 = f8[::1], f8[:, ::1], f8[:], f8[:, :]
     r1, ri = types.Array(f8, 1, "A", readonly=True), types.Array(i8, 1, "A", readonly=True)
-    return i8(i8, i8, i8, i8, f8, c1, f8, c1, f8, r1, f8, r1, i8, a2, ri, ri, ri, f8, i8, i8,
-              c2, a1)
+    return i8(i8, i8, i8, i8, f8, c1, f8, c1, f8, r1, f8, f8, r1, i8, a2, ri, ri, ri, f8, i8,
+              i8, c2, a1)
 
 
 SIGNATURE = _signature()
@@ -120,7 +120,7 @@ def _dp_initial_step(rhs, t, x, k, rtol, atol, hmax, work, info):
 
 
 @njit(cache=True)
-def _dp_start(rhs, t, x, k, rtol, atol, h, t_bound, work, info):
+def _dp_start(rhs, t, x, k, rtol, atol, h, hmax, t_bound, work, info):
     """work[k1] := rhs(t, x) (first same as last within the call, recomputed per call); the
     first step size: h if positive, else Hairer's choice, at most t_bound - t. -1.0 if rhs
     failed or its derivative is not finite (noted in info)."""
@@ -131,10 +131,10 @@ def _dp_start(rhs, t, x, k, rtol, atol, h, t_bound, work, info):
         info[8] = t
         return -1.0
     if not h > 0.0:  # also NaN
-        h = _dp_initial_step(rhs, t, x, k, rtol, atol, t_bound - t, work, info)
+        h = _dp_initial_step(rhs, t, x, k, rtol, atol, min(hmax, t_bound - t), work, info)
         if info[7] != 0.0:
             return -1.0
-    return min(h, t_bound - t)
+    return min(h, hmax, t_bound - t)
 
 
 @njit(cache=True)
@@ -309,7 +309,7 @@ def _dp_carried_facold(info):
 
 @njit(SIGNATURE, cache=True)
 def integrate_addresses(rhs_c, rhs_jit, crossings_c, crossings_jit, t, x, t_bound, k, rtol,
-                        atol, h, times, j, out, frozen, watch, ops, eps, max_steps,
+                        atol, h, hmax, times, j, out, frozen, watch, ops, eps, max_steps,
                         stiff_check, work, info):
     """Integrate from (t, x) towards t_bound; see the module and native.py for the contract.
     Returns 0 t_bound reached, 1 a watched relation changed in the last step (its outputs not
@@ -330,7 +330,7 @@ def integrate_addresses(rhs_c, rhs_jit, crossings_c, crossings_jit, t, x, t_boun
     k1, k2, k3, k4 = work[_DP_K1], work[_DP_K2], work[_DP_K3], work[_DP_K4]
     k5, k6, k7 = work[_DP_K5], work[_DP_K6], work[_DP_K7]
     ys, y1 = work[_DP_YS], work[_DP_Y1]
-    h = _dp_start(rhs, t, x, k, rtol, atol, h, t_bound, work, info)
+    h = _dp_start(rhs, t, x, k, rtol, atol, h, hmax, t_bound, work, info)
     if h < 0.0:
         return _dp_finish(-1, t, 0.0, t, j, 0, 0, iasti, info)
     accepted = 0
@@ -406,6 +406,7 @@ def integrate_addresses(rhs_c, rhs_jit, crossings_c, crossings_jit, t, x, t_boun
             info[10] = max(err, 1e-4)
         if last:
             h_new = max(h_new, h_proposed)
+        h_new = min(h_new, hmax)
         accepted += 1
         changed = 0
         if check_relations:
@@ -451,14 +452,14 @@ def function_addresses(fn):
     return hit[1], hit[2]
 
 
-def integrate(rhs, crossings, t, x, t_bound, k, rtol, atol, h, times, j, out, frozen, watch,
-              ops, eps, max_steps, stiff_check, work, info) -> int:
+def integrate(rhs, crossings, t, x, t_bound, k, rtol, atol, h, hmax, times, j, out, frozen,
+              watch, ops, eps, max_steps, stiff_check, work, info) -> int:
     """integrate_addresses with the model functions rhs and crossings themselves (numba
     dispatchers compiled for native.signature()); see the module for the contract."""
     rhs_c, rhs_jit = function_addresses(rhs)
     crossings_c, crossings_jit = function_addresses(crossings)
     return integrate_addresses(rhs_c, rhs_jit, crossings_c, crossings_jit, t, x, t_bound, k,
-                               rtol, atol, h, times, j, out, frozen, watch, ops, eps,
+                               rtol, atol, h, hmax, times, j, out, frozen, watch, ops, eps,
                                max_steps, stiff_check, work, info)
 
 

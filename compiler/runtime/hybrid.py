@@ -42,7 +42,7 @@ from compiler.runtime.simulation import Integration, record
 
 MAX_ITERATIONS = 50
 MAX_INIT_ITERATIONS = 20
-ONE_STEP = ("RK45", "RK23", "DOP853")
+ONE_STEP = ("DOPRI5", "RK45", "RK23", "DOP853")
 # A crossing function within this of zero at a step end has not crossed: a quantity that is
 # zero in exact arithmetic (the path parameter of a free clutch, computed from relative
 # accelerations) would otherwise fire an event at nearly every step on its rounding noise.
@@ -427,6 +427,8 @@ class Hybrid(Events):
 class HybridIntegration(Integration):
     """Integration with sample clocks, reinit, terminate(), terminal() and event points."""
 
+    crossing_eps = CROSSING_EPS  # for the native loop's relation check (see crossed)
+
     def segments(self, x, times, values) -> None:
         self.lsoda_counts = [0, 0]  # Jacobians and LUs of in-place LSODA restarts
         ev, stop, nt = self.events, self.opts["stop"], len(times)
@@ -464,6 +466,8 @@ class HybridIntegration(Integration):
             # after a state event that changed nothing the integrator sees, the solver goes
             # on from the end of its current step (no restart)
             inside = t if state_event and unchanged and solver.t > t else None
+            if self.opts.get("native"):  # the native solver restarts from the event point
+                inside = None
             x = x_new
         self.flush(values)
         if solver is not None:
@@ -473,6 +477,8 @@ class HybridIntegration(Integration):
     def advance(self, solver, times, values, k: int, inside=None):
         """As Integration.advance; `inside`: the time of an event within the solver's last
         step, after which that step's remainder is checked and recorded before stepping on."""
+        if self.opts.get("native"):
+            return self.advance_native(solver, times, values, k)
         if inside is not None:
             k, hit = self.step_part(solver, inside, times, values, k)
             if hit is not None:
@@ -588,6 +594,8 @@ class HybridIntegration(Integration):
     def solver(self, t0, x0, t_bound, first_step=None):
         """As Integration.solver, with the options prepared once (a scalar absolute
         tolerance when all states share their nominal value: scipy checks it faster)."""
+        if self.opts.get("native"):
+            return self.native_solver(t0, x0, t_bound, first_step)
         import scipy.integrate
 
         method, tol = self.opts["method"], self.opts["tolerance"]
@@ -606,7 +614,11 @@ class HybridIntegration(Integration):
 
     def restart(self, solver, t, x, t_bound) -> bool:
         """Restart an LSODA solver in place (the Fortran state is reset as for a new one,
-        without building the scipy objects again); False when not possible."""
+        without building the scipy objects again), or the native one; False when not
+        possible."""
+        if self.opts.get("native") and solver is not None and t_bound > t:
+            solver.reset(t, x, t_bound)
+            return True
         ls = getattr(solver, "_lsoda_solver", None)
         if ls is None or not t_bound > t:
             return False

@@ -30,6 +30,7 @@ class Stats:
     init_iterations: int = 0
     init_residual_calls: int = 0
     wall: dict = field(default_factory=dict)  # phase -> seconds
+    notes: list = field(default_factory=list)  # what the runtime noticed (stiffness, ...)
 
     def lines(self) -> list[str]:
         out = [f"method: {self.method}", f"steps: {self.steps}",
@@ -39,6 +40,7 @@ class Stats:
                f"output points: {self.output_points}",
                f"initialization: {self.init_iterations} Newton iterations"]
         out += [f"wall time {phase}: {sec:.4f} s" for phase, sec in self.wall.items()]
+        out += [f"note: {n}" for n in self.notes]
         return out
 
 

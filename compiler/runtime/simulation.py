@@ -14,11 +14,15 @@ when-clauses, sample(), pre() and discrete equations are refused with a clear me
 that half lands. Outputs are recorded inside the loop, with the relation values of their
 segment.
 
-Method choice (`method=None`): LSODA. It switches between non-stiff Adams and stiff BDF on its
-own and uses the generated Jacobian in its stiff phases, which suits drivetrains that mix
-soft and very stiff compliances. Explicit methods (RK45, RK23, DOP853) never use a Jacobian;
-BDF, Radau and LSODA get the generated one (sparse for BDF/Radau when the model is large and
-sparse; a constant matrix when it depends on parameters only).
+Method choice (`method=None`, or 'auto'): DOPRI5 when numba is installed and the model has a
+native form, else LSODA. DOPRI5 is the Dormand-Prince 5(4) pair (RK45's method) compiled with
+the model's functions (native.py, dopri5.py): whole segments run in machine code, and only
+events, samples and output buffers come back to Python. It detects stiffness (Hairer's test)
+and says so in the statistics; LSODA then is the better choice: it switches between
+non-stiff Adams and stiff BDF on its own and uses the generated Jacobian in its stiff
+phases. Explicit methods (DOPRI5, RK45, RK23, DOP853) never use a Jacobian; BDF, Radau and
+LSODA get the generated one (sparse for BDF/Radau when the model is large and sparse; a
+constant matrix when it depends on parameters only).
 """
 from __future__ import annotations
 
@@ -34,9 +38,11 @@ from compiler.runtime.parameters import knowns as _knowns
 from compiler.runtime.progress import Progress
 from compiler.runtime.result import Result, Stats
 
-METHODS = ("RK45", "RK23", "DOP853", "BDF", "Radau", "LSODA")
+METHODS = ("DOPRI5", "RK45", "RK23", "DOP853", "BDF", "Radau", "LSODA")
 STIFF = ("BDF", "Radau", "LSODA")
-DEFAULT_METHOD = "LSODA"
+NATIVE = "DOPRI5"
+DEFAULT_METHOD = "auto"  # DOPRI5 when it can run natively, else LSODA
+FALLBACK_METHOD = "LSODA"
 MAX_OUTPUT_POINTS = 10_000_000
 SPARSE_MIN_STATES = 60  # BDF/Radau get a sparse Jacobian from this size if it is sparse
 MAX_INIT_EVENT_ITERATIONS = 20
@@ -75,10 +81,13 @@ def simulate(compiled, start=None, stop=None, interval=None, tolerance=None, met
         x0, init_stats = initial_state(compiled, events, opts["start"])
     wall["initialization"] = _time.perf_counter() - t
     times = output_times(opts["start"], opts["stop"], opts["interval"])
+    t = _time.perf_counter()
+    opts["native"] = native_functions(compiled, opts)
+    wall["native load"] = _time.perf_counter() - t
     stats = Stats(method=opts["method"], output_points=len(times), **init_stats)
     integration = (HybridIntegration if hybrid else Integration)(compiled, events, opts, stats,
                                                                  progress)
-    if compiled.n_states:  # scipy's import (~0.3 s cold) is a phase of its own in the stats
+    if compiled.n_states and not opts["native"]:  # scipy's import (~0.3 s cold): a phase
         t = _time.perf_counter()
         import scipy.integrate  # noqa: F401
         wall["scipy import"] = _time.perf_counter() - t
@@ -94,6 +103,31 @@ def simulate(compiled, start=None, stop=None, interval=None, tolerance=None, met
     parameters = dict(zip(compiled.parameter_names, knowns))
     names = events.output_names if hybrid else compiled.output_names
     return Result(times, names, values, stats, parameters, output_columns(compiled, names))
+
+
+def native_functions(compiled, opts):
+    """The native (rhs, crossings) for DOPRI5, or None; resolves opts['method'] 'auto'."""
+    method = opts["method"]
+    if method not in (DEFAULT_METHOD, NATIVE) or not compiled.n_states:
+        if method == DEFAULT_METHOD:
+            opts["method"] = FALLBACK_METHOD
+        return None
+    from compiler.runtime import native
+
+    layout = compiled.event_layout
+    if layout is not None and layout.assertion_messages:
+        problem = "its assert() equations are checked after every step, in Python"
+        fns = None
+    else:
+        problem = f"the model has no native form: {compiled.native_problem}"
+        fns = native.model_functions(compiled)
+    if fns is None and method == NATIVE:
+        why = ("numba is not installed (pip install numba)" if not native.available() else
+               problem)
+        raise UsageError(f"the method {NATIVE} runs compiled code, but {why}; "
+                         f"choose another method (such as {FALLBACK_METHOD})")
+    opts["method"] = NATIVE if fns is not None else FALLBACK_METHOD
+    return fns
 
 
 def output_columns(compiled, names) -> tuple:
@@ -143,10 +177,11 @@ def _options(compiled, start, stop, interval, tolerance, method) -> dict:
 def _method(method) -> str:
     if method is None:
         return DEFAULT_METHOD
-    for m in METHODS:
+    for m in METHODS + (DEFAULT_METHOD,):
         if str(method).lower() == m.lower():
             return m
-    raise UsageError(f"unknown integration method '{method}'; choose one of {', '.join(METHODS)}")
+    raise UsageError(f"unknown integration method '{method}'; choose one of "
+                     f"{', '.join(METHODS + (DEFAULT_METHOD,))}")
 
 
 def output_times(start: float, stop: float, interval: float) -> np.ndarray:
@@ -189,6 +224,8 @@ class Integration:
             len(self.c.output_names)
         values = np.empty((len(times), self.c.n_output_values + extra), order="F")
         self.buffer = []
+        if self.opts.get("native"):
+            self.native_out = np.empty((len(times), self.c.n_states))
         self.output(times[:1], np.asarray(x0, dtype=float)[None, :], values, 0)
         try:
             if self.c.n_states == 0:
@@ -264,11 +301,34 @@ class Integration:
 
     def advance(self, solver, times, values, k: int):
         """Step to the solver's t_bound or to the first state event: (k, t, x, event?)."""
+        if self.opts.get("native"):
+            return self.advance_native(solver, times, values, k)
         while solver.status == "running":
             self.one_step(solver)
             k, hit = self.step_part(solver, solver.t_old, times, values, k)
             if hit is not None:
                 return (k, *hit, True)
+        return k, solver.t, np.array(solver.y, dtype=float), False
+
+    def advance_native(self, solver, times, values, k: int):
+        """As advance, with the native solver: many steps per call; a relation change comes
+        back with its step, which step_part handles as for a scipy solver."""
+        from compiler.runtime.native_solver import CROSSED, STIFF
+
+        while solver.status == "running":
+            status = solver.run(times, k, self.native_out)
+            if solver.j > k:
+                self.output(times[k:solver.j], self.native_out[k:solver.j].copy(), values, k)
+                k = solver.j
+            self.progress.update(solver.t)
+            if status == CROSSED:
+                k, hit = self.step_part(solver, solver.t_old, times, values, k)
+                if hit is not None:
+                    return (k, *hit, True)
+            elif status == STIFF:
+                self.stats.notes.append(f"DOPRI5 detected stiffness at time {solver.t:.6g}: "
+                                        f"{FALLBACK_METHOD} may be faster")
+                solver.stiff_check = 0
         return k, solver.t, np.array(solver.y, dtype=float), False
 
     def step_part(self, solver, a, times, values, k):
@@ -290,11 +350,23 @@ class Integration:
         return k, ((t, np.array(x, dtype=float)) if crossed else None)
 
     def count(self, solver) -> None:
+        self.stats.steps += getattr(solver, "steps", 0)  # native: counted in the loop
         self.stats.rhs_calls += int(solver.nfev)
         self.stats.jac_calls += int(solver.njev)
         self.stats.lu_decompositions += int(solver.nlu)
 
+    def native_solver(self, t0, x0, t_bound, first_step=None):
+        from compiler.runtime.native_solver import NativeSolver
+
+        tol = self.opts["tolerance"]
+        return NativeSolver(self.opts["native"], self.events, t0, x0, t_bound, tol,
+                            tol * np.asarray(self.c.state_nominals), first_step,
+                            stiff_check=True, eps=getattr(self, "crossing_eps", 0.0),
+                            max_step=self.opts["interval"])
+
     def solver(self, t0, x0, t_bound, first_step=None):
+        if self.opts.get("native"):
+            return self.native_solver(t0, x0, t_bound, first_step)
         import scipy.integrate
 
         method = self.opts["method"]
