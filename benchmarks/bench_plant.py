@@ -1,6 +1,6 @@
 """Compile and simulation speed of PSHEV.Plant on the 6 s MT example, ideal lever and compliant gearset.
 
-    python benchmarks/bench_plant.py [--stop 6] [--compliant-stop 6] [--method LSODA]
+    python benchmarks/bench_plant.py [--stop 6] [--compliant-stop 6] [--methods LSODA DOPRI5]
 
 For examples/plant_mt.pshev (PlantMT: the plant with the ideal lever) and the same run with
 plant(compliantGears=true) (the compliant planetary of seed eq 3-8), prints the cold compile
@@ -65,9 +65,26 @@ def cached_load(target, model, cache_dir):
 
 
 def simulate(m, stop, method):
+    """(stats, wall seconds) of a run in this process after one to warm up (the first run
+    of a native method compiles the model functions: its 'native load' is reported)."""
+    first = m.simulate(start=0.0, stop=stop, interval=1e-3, tolerance=1e-6, method=method,
+                       progress=False)
     res, wall = timed(lambda: m.simulate(start=0.0, stop=stop, interval=1e-3, tolerance=1e-6,
-                                         method=method))
-    return res.stats, wall
+                                         method=method, progress=False))
+    return res.stats, wall, first.stats.wall.get("native load", 0.0)
+
+
+def fresh_run(target, model, stop, method, cache_dir):
+    """Seconds for `pshev simulate`'s work in a fresh process with warm caches: imports,
+    cache hits (compiled model, native functions), simulation."""
+    code = ("import time; t=time.perf_counter(); from pshev_dsl import api; "
+            f"api.load({target!r}, model={model!r}).simulate(start=0.0, stop={stop}, "
+            f"interval=1e-3, tolerance=1e-6, method={method!r}, progress=False); "
+            "print(time.perf_counter()-t)")
+    env = dict(os.environ, PSHEV_CACHE=cache_dir)
+    return min(float(subprocess.run([sys.executable, "-c", code], env=env, check=True,
+                                    capture_output=True, text=True).stdout.split()[-1])
+               for _ in range(2))
 
 
 def main():
@@ -75,7 +92,9 @@ def main():
     ap.add_argument("--stop", type=float, default=6.0, help="simulated seconds, ideal lever")
     ap.add_argument("--compliant-stop", type=float, default=6.0,
                     help="simulated seconds, compliant gearset (0: skip)")
-    ap.add_argument("--method", default=None, help="integration method (default: the runtime's)")
+    ap.add_argument("--methods", nargs="+", default=["LSODA", "DOPRI5"],
+                    help="integration methods to compare (default: scipy's LSODA and the "
+                         "native DOPRI5)")
     args = ap.parse_args()
     cache = tempfile.mkdtemp(prefix="pshev-bench-plant-")
     os.environ["PSHEV_CACHE"] = cache
@@ -92,14 +111,20 @@ def main():
         cached, sym = cached_load(target, model, cache)
         print(f"{name:<12}{ph['flatten']:9.3f}{ph['dae']:8.3f}{ph['structure']:8.3f}"
               f"{ph['codegen']:9.3f}{sum(ph.values()):8.3f}{cached:8.3f}  {sym}", flush=True)
-        sims.append((name, stop) + simulate(m, stop, args.method))
-    print(f"\nsimulation, rtol 1e-6, output every 1 ms:")
+        for method in args.methods:
+            st, wall, native = simulate(m, stop, method)
+            fresh = fresh_run(target, model, stop, method, cache)
+            sims.append((name, stop, st, wall, native, fresh))
+    print("\nsimulation, rtol 1e-6, output every 1 ms (wall: a warm run in this process; "
+          "compile: the first run's native compilation; fresh: a new process with warm "
+          "caches, imports included):")
     print(f"{'case':<12}{'sim s':>7}{'wall s':>9}{'x real':>8}{'steps':>9}{'rhs':>9}"
-          f"{'jac':>7}{'events':>8}  method")
-    for name, stop, st, wall in sims:
+          f"{'jac':>7}{'events':>8}{'compile':>9}{'fresh':>8}  method")
+    for name, stop, st, wall, native, fresh in sims:
         events = st.state_events + st.time_events
-        print(f"{name:<12}{stop:7.1f}{wall:9.2f}{stop / wall:8.2f}{st.steps:9d}{st.rhs_calls:9d}"
-              f"{st.jac_calls:7d}{events:8d}  {st.method}")
+        print(f"{name:<12}{stop:7.1f}{wall:9.3f}{stop / wall:8.1f}{st.steps:9d}"
+              f"{st.rhs_calls:9d}{st.jac_calls:7d}{events:8d}{native:9.2f}{fresh:8.2f}  "
+              f"{st.method}")
 
 
 if __name__ == "__main__":
