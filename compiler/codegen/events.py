@@ -183,7 +183,9 @@ class EventCode:
         equations = reach(expr for _, expr, _ in self.dae.discrete_equations)
         bound = {slot[n] for n in self.bound_names()}
         pre = {s for n, s in slot.items() if n.startswith("pre(")}
-        readers = pre & (relations | conditions | event_code | equations | bound)
+        # after `pre := values` no when-branch fires again (its edge is consumed), so a pre
+        # value that only when-branches read needs no further pass
+        readers = pre & (relations | conditions | equations | bound)
         return dict(sensitive=tuple(sorted(relations | conditions | event_code)),
                     pre_readers=tuple(sorted(readers)), acyclic=self.acyclic)
 
@@ -243,8 +245,9 @@ class EventCode:
 
         return Printer(lookup)
 
-    def continuous(self, exprs, ind: str) -> list:
-        """Lines computing the continuous values that `exprs` read (states, blocks)."""
+    def continuous(self, exprs, ind: str, skip=()) -> list:
+        """Lines computing the continuous values that `exprs` read (states, blocks), from
+        the bound knowns; values named in `skip` are left out (their prerequisites stay)."""
         from compiler.codegen.lower import needed
 
         want = set()
@@ -263,7 +266,9 @@ class EventCode:
             raise CodegenError("the event code uses " + ", ".join(sorted(missing)) +
                                ", which no block computes")
         lines = self.gen.unpack_states(self.em, ind)
-        return lines + self.em.items(needed(self.prog.steps, want), ind)
+        items = [i for i in needed(self.prog.steps, want)
+                 if not any(n in skip for n in _defines(i))]
+        return lines + self.em.items(items, ind)
 
     def starts_function(self, ind) -> list:
         from compiler.codegen.printer import CodegenError
@@ -294,21 +299,83 @@ class EventCode:
         return lines + [f"{body}return [{', '.join(_truth(pr(c)) for c in conds)}]"]
 
     def discrete_function(self, ind) -> list:
+        """discrete(t, x, d, fire): the units in dependency order. Continuous values that a
+        unit reads and that depend on hybrid knowns (a connection from another block's
+        discrete output, a bound value hoisted from one) are computed from `n` right before
+        the unit, after the units that assign what they depend on: one pass of the event
+        iteration then carries a value through a whole chain of sampled blocks."""
         body = ind + "    "
         units = self.sorted_units()
+        fresh = self.hybrid_dependent()
         exprs = [e for u in units for e in _unit_exprs(u)]
         pr = self.printer("n")
-        lines = [f"{ind}def discrete(t, x, d, fire):"] + self.continuous(exprs, body)
+        lines = [f"{ind}def discrete(t, x, d, fire):"] + self.continuous(exprs, body, fresh)
         lines += [f"{body}n = list(d)", f"{body}r = []", f"{body}m = []"]
         numbering = self.action_numbers()
-        for u in units:
+        emitter, emitted = self.discrete_emitter(pr), {}
+        for position, u in enumerate(units):
+            lines += self.fresh_steps(u, position, fresh, emitter, emitted, body)
             if u[0] == "equation":
                 _, name, expr = u
                 lines.append(f"{body}n[{self.slot[name]}] = {_value(pr(self.real(expr)))}"
                              f"  # {name}")
             else:
                 lines += self.when_lines(u[1], u[2], pr, body, numbering)
+            for target in _unit_targets(u):
+                self.assigned_at[target] = position
         return lines + [f"{body}return n, r, m"]
+
+    def hybrid_dependent(self) -> dict:
+        """Each value the blocks (or bind) compute that depends on hybrid knowns: the hybrid
+        knowns it depends on."""
+        deps = self.known_dependencies()
+        return {name: d & self.slot.keys() for name, d in deps.items() if d & self.slot.keys()}
+
+    def continuous_reads(self, u) -> set:
+        """The computed continuous values a unit reads."""
+        want = set().union(*(_names(e) for e in _unit_exprs(u)))
+        return want - self.slot.keys() - set(self.knowns) - {TIME_NAME}
+
+    def discrete_emitter(self, pr):
+        from compiler.codegen.emit import Emitter
+
+        class Fresh(Emitter):
+            """Steps printed with `pr` (hybrid knowns read from n), never sharing names."""
+
+            def step(self, st, ind, at):
+                out = [f"{ind}{self.code_of(st.target)} = {self.pr(st.expr)}"]
+                if st.guard is not None:
+                    out.append(f"{ind}if not {self.code_of(st.target)}: "
+                               f"raise _singular(SYSTEMS[{st.guard}], {at})")
+                return out
+
+        em = Fresh(self.prog, self.em.syms, self.em.fresh)
+        em.names, em.pr = self.em.names, pr
+        self.assigned_at = {}
+        return em
+
+    def fresh_steps(self, u, position, fresh, emitter, emitted, body) -> list:
+        """Lines (re)computing the hybrid-dependent values unit u reads: those not computed
+        yet, or computed before a unit assigned something they depend on."""
+        from compiler.codegen.lower import defines, needed
+
+        want = {n for n in self.continuous_reads(u) if n in fresh}
+        if not want:
+            return []
+        items = [*self.prog.bind_steps, *self.prog.steps]
+        stale = []
+        for item in needed(items, want):
+            names = defines(item)
+            if not any(n in fresh for n in names):
+                continue
+            since = min(emitted.get(n, -1) for n in names)
+            deps = set().union(*(fresh.get(n, set()) for n in names))
+            if since < 0 or any(since <= self.assigned_at.get(k, -2) < position for k in deps):
+                stale.append(item)
+        for item in stale:
+            for n in defines(item):
+                emitted[n] = position
+        return emitter.items(stale, body, "t")
 
     def action_numbers(self) -> dict:
         out, k = {}, 0
@@ -361,7 +428,10 @@ class EventCode:
         units = [("equation", sym.name, expr) for sym, expr, _ in self.dae.discrete_equations]
         units += [("when", k, c) for k, c in enumerate(self.dae.when_clauses)]
         targets = [set(_unit_targets(u)) for u in units]
-        reads = [set().union(*(_names(e) for e in _unit_exprs(u))) for u in units]
+        fresh = self.hybrid_dependent()
+        reads = [set().union(*(_names(e) for e in _unit_exprs(u)),
+                             *(fresh.get(n, ()) for n in self.continuous_reads(u)))
+                 for u in units]
         order, pending = [], list(range(len(units)))
         self.acyclic = True
         while pending:
