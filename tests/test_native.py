@@ -1,0 +1,309 @@
+"""The native path (numba rhs/crossings, compiled DOPRI5): the native functions against the
+Python ones, DOPRI5 against analytic solutions and the scipy methods, the fallbacks to LSODA
+and their messages, failures as SimulationErrors, the output interval as the step bound, and
+sampled models. Models: tests/models/native.pshev, events.pshev, mass_spring.pshev and
+examples/plant_mt.pshev."""
+from __future__ import annotations
+
+import math
+import re
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from helpers import PROJECT_ROOT, model_path
+from pshev_dsl.diagnostics import SimulationError, UsageError
+from compiler.runtime import native
+from compiler.runtime.parameters import knowns as knowns_of
+
+pytestmark = pytest.mark.skipif(not native.available(), reason="numba not installed")
+
+NATIVE = model_path("native.pshev")
+EVENTS = model_path("events.pshev")
+MODELS = {
+    "MassSpring": (model_path("mass_spring.pshev"), "MassSpring"),
+    "Relay": (NATIVE, "Relay"),
+    "BouncingBall": (EVENTS, "BouncingBall"),
+    "PlantMT": (str(PROJECT_ROOT / "examples" / "plant_mt.pshev"), "PlantMT"),
+}
+_LOADED = {}
+
+
+def load(path, name):
+    """The api.Model (one per process: compiled and native-loaded once)."""
+    from pshev_dsl import api
+
+    key = (path, name)
+    if key not in _LOADED:
+        _LOADED[key] = api.load(path, model=name)
+    return _LOADED[key]
+
+
+def simulate(path, name, **options):
+    return load(path, name).simulate(progress=False, **options)
+
+
+def failure_time(message: str) -> float:
+    """The last time a SimulationError message names."""
+    return float(re.findall(r"time ([-+0-9.eE]+)", message)[-1])
+
+
+# 1. native functions = Python functions ---------------------------------------------------
+def sample_points(c, res, rng, n=6):
+    """(t, x, knowns) at n points: states along a run, perturbed by 10 %, random relation
+    values in the knowns (both branches of each if-expression)."""
+    rows = rng.choice(len(res.time), size=n, replace=False)
+    base = knowns_of(c)
+    for r in rows:
+        x = np.array([res[s][r] for s in c.state_names], dtype=float)
+        x = x * (1 + 0.1 * rng.standard_normal(len(x))) + 1e-3 * rng.standard_normal(len(x))
+        k = list(base)
+        for slot in c.relation_slots:
+            k[slot] = float(rng.integers(0, 2))
+        yield float(res.time[r]) + 1e-4 * rng.standard_normal(), x, k
+
+
+@pytest.mark.parametrize("model", list(MODELS))
+def test_native_rhs_and_crossings_equal_the_python_ones(model):
+    """At random states, times and relation values: rel. difference <= 1e-12 (plus 1e-12 *
+    the vector's size as an absolute floor for entries that cancel)."""
+    path, name = MODELS[model]
+    c = load(path, name).compiled()
+    assert c.native_problem == "" and c.native_source
+    rhs, crossings = native.model_functions(c)
+    res = simulate(path, name, stop=min(c.experiment[1], 3.0), method="LSODA")
+    rng = np.random.default_rng(7)
+    for t, x, k in sample_points(c, res, rng):
+        fns = c.bind(k)
+        kn = np.array(fns["native_knowns"](), dtype=float)
+        dx, g = np.full(c.n_states, np.nan), np.full(max(1, len(c.relation_names)), np.nan)
+        assert rhs(t, x, kn, dx) == 0 and crossings(t, x, kn, g) == 0
+        expected = np.asarray(fns["rhs"](t, x), dtype=float)
+        assert np.all(np.isfinite(expected))
+        scale = 1e-12 * max(1.0, np.max(np.abs(expected)))
+        np.testing.assert_allclose(dx, expected, rtol=1e-12, atol=scale)
+        if c.relation_names:
+            expected_g = np.asarray(fns["crossings"](t, x), dtype=float)
+            assert np.all(np.isfinite(expected_g))
+            scale = 1e-12 * max(1.0, np.max(np.abs(expected_g)))
+            np.testing.assert_allclose(g, expected_g, rtol=1e-12, atol=scale)
+
+
+# 2. DOPRI5 is the default and is accurate -------------------------------------------------
+def test_default_method_is_dopri5_and_decay_matches_exp():
+    res = simulate(NATIVE, "Decay", tolerance=1e-8)
+    assert res.stats.method == "DOPRI5"
+    np.testing.assert_allclose(res["x"], np.exp(-2 * res.time), rtol=1e-7, atol=0)
+
+
+def test_damped_mass_spring_matches_analytic():
+    """J phi'' + d phi' + k phi = 0 (J = 0.5, k = 8, d = 0.2, phi(0) = 1) at tolerance 1e-8:
+    within 1e-6 over 5 s."""
+    res = simulate(*MODELS["MassSpring"], method="DOPRI5")
+    w0, zeta = 4.0, 0.2 / (2 * math.sqrt(8 * 0.5))
+    wd = w0 * math.sqrt(1 - zeta ** 2)
+    t = res.time
+    phi = np.exp(-zeta * w0 * t) * (np.cos(wd * t) + zeta * w0 / wd * np.sin(wd * t))
+    assert res.stats.method == "DOPRI5" and t[-1] == 5.0
+    np.testing.assert_allclose(res["inertia1.phi"], phi, atol=1e-6)
+
+
+def test_state_relation_in_the_rhs_switches_at_its_crossing():
+    """x = exp(-2 t) until x = 0.5 at t1 = ln(2)/2, then 0.5 exp(-(t - t1)/2): within 1e-7."""
+    res = simulate(NATIVE, "Relay", tolerance=1e-9)
+    t1 = math.log(2) / 2
+    t = res.time
+    x = np.where(t < t1, np.exp(-2 * t), 0.5 * np.exp(-(t - t1) / 2))
+    assert res.stats.method == "DOPRI5" and res.stats.state_events == 1
+    np.testing.assert_allclose(res["x"], x, atol=1e-7)
+
+
+def bounce_times(e=0.8, g=9.81, h0=1.0, n=4):
+    t = [math.sqrt(2 * h0 / g)]
+    v = g * t[0]
+    for _ in range(n - 1):
+        v *= e
+        t.append(t[-1] + 2 * v / g)
+    return np.array(t)
+
+
+def bounces(res):
+    i = np.flatnonzero(np.diff(res["bounces"]) != 0) + 1
+    return res.time[i]
+
+
+@pytest.fixture(scope="module")
+def balls():
+    return {m: simulate(EVENTS, "BouncingBall", tolerance=1e-8, event_points=True, method=m)
+            for m in (None, "LSODA")}
+
+
+def test_bouncing_ball_dopri5_bounce_times_match_analytic_and_lsoda(balls):
+    """Bounce times within 1e-6 of the analytic ones and of LSODA's; two state events per
+    bounce (h < 0 becomes true, then false again after the reinit), as with LSODA."""
+    res = balls[None]
+    assert res.stats.method == "DOPRI5"
+    assert res.stats.state_events == balls["LSODA"].stats.state_events == 8
+    found = bounces(res)
+    assert len(found) == 4 and res["bounces"][-1] == 4
+    assert np.max(np.abs(found - bounce_times())) < 1e-6, found - bounce_times()
+    other = bounces(balls["LSODA"])
+    assert len(other) == 4 and np.max(np.abs(found - other)) < 1e-6, other
+    # the velocity jumps from -v to +e v: the rows before and after the first bounce
+    k = np.flatnonzero(np.abs(res.time - found[0]) < 1e-12)
+    assert res["v"][k[-1]] == pytest.approx(-0.8 * res["v"][k[0]], rel=1e-9)
+    assert res["v"][k[0]] == pytest.approx(-9.81 * bounce_times()[0], rel=1e-6)
+
+
+@pytest.mark.xfail(strict=True, reason="scipy's explicit methods get no max_step: after a "
+                   "bounce one long step goes up and down again, h < 0 holds at both of its "
+                   "ends and the next bounce is missed (the native DOPRI5 steps at most the "
+                   "output interval); the same before the native path (commit d6ddc3f)")
+def test_bouncing_ball_rk45_bounce_times_match_dopri5(balls):
+    rk45 = simulate(EVENTS, "BouncingBall", tolerance=1e-8, method="RK45")
+    other = bounces(rk45)
+    assert len(other) == 4 and np.max(np.abs(bounces(balls[None]) - other)) < 1e-6, other
+
+
+# 3. fallbacks -----------------------------------------------------------------------------
+def cubic_root(x):
+    """The real root of y^3 + y = x (Cardano; the cubic has one real root)."""
+    s = math.sqrt(x * x / 4 + 1 / 27)
+    return np.cbrt(x / 2 + s) + np.cbrt(x / 2 - s)
+
+
+def linear_loop_rhs(t, y):
+    q, v = y[:4], y[4:]
+    c = np.cos(q)
+    off = np.array([[0, .3, .1, .2], [.3, 0, .2, .1], [.1, .2, 0, .3], [.2, .1, .3, 0]])
+    M = off * c[None, :] + np.diag(2 + c)
+    b = -4 * q + np.array([0, 0, 0, math.sin(t)])
+    return np.concatenate([v, np.linalg.solve(M, b)])
+
+
+def test_newton_system_falls_back_to_lsoda():
+    """x' = -y + cos t, y^3 + y = x: LSODA within 1e-5 of solve_ivp (DOP853, 1e-11)."""
+    c = load(NATIVE, "CubicLoop").compiled()
+    assert "Newton" in c.native_problem and "nonlinear system" in c.native_problem
+    assert native.model_functions(c) is None
+    res = simulate(NATIVE, "CubicLoop")
+    assert res.stats.method == "LSODA"
+    ref = solve_ivp(lambda t, x: [-cubic_root(x[0]) + math.cos(t)], (0, 2), [2.0],
+                    method="DOP853", rtol=1e-11, atol=1e-12, t_eval=res.time)
+    np.testing.assert_allclose(res["x"], ref.y[0], atol=1e-5)
+    np.testing.assert_allclose(res["y"], [cubic_root(x) for x in res["x"]], atol=1e-9)
+    with pytest.raises(UsageError) as info:
+        simulate(NATIVE, "CubicLoop", method="DOPRI5")
+    assert "nonlinear system 0 (Newton iteration)" in str(info.value)
+    assert "LSODA" in str(info.value)
+
+
+def test_lu_solved_linear_system_falls_back_to_lsoda():
+    """A 4x4 state-dependent mass matrix (solved by LU): LSODA within 1e-5 of numpy.solve in
+    a hand rhs (DOP853, 1e-11)."""
+    c = load(NATIVE, "LinearLoop").compiled()
+    assert "linear system 0 solved by LU" in c.native_problem
+    res = simulate(NATIVE, "LinearLoop")
+    assert res.stats.method == "LSODA"
+    y0 = [0.2, 0.4, 0.6, 0.8, 0, 0, 0, 0]
+    ref = solve_ivp(linear_loop_rhs, (0, 1), y0, method="DOP853", rtol=1e-11, atol=1e-12,
+                    t_eval=res.time)
+    for i in range(4):
+        np.testing.assert_allclose(res[f"q{i + 1}"], ref.y[i], atol=1e-5)
+    with pytest.raises(UsageError) as info:
+        simulate(NATIVE, "LinearLoop", method="DOPRI5")
+    assert "linear system 0 solved by LU" in str(info.value)
+
+
+def test_assert_equations_fall_back_to_lsoda():
+    """h = 1 - t with an assert() that holds: LSODA (h(1) = 0 within 1e-9); DOPRI5 refused
+    naming the assert; an assert that fails still fails at its time (0.75) by default."""
+    res = simulate(NATIVE, "AssertHolds")
+    assert res.stats.method == "LSODA"
+    np.testing.assert_allclose(res["h"], 1 - res.time, atol=1e-9)
+    with pytest.raises(UsageError) as info:
+        simulate(NATIVE, "AssertHolds", method="DOPRI5")
+    assert "assert()" in str(info.value)
+    with pytest.raises(SimulationError) as info:
+        simulate(EVENTS, "AssertFails")
+    assert "assertion failed at time 0.75" in str(info.value)
+
+
+# 4. failures ------------------------------------------------------------------------------
+@pytest.mark.parametrize("name", ["RootOfNegative", "Pole"])
+def test_non_finite_derivative_is_a_simulation_error_with_its_time(name):
+    """sqrt(1 - t) (NaN after t = 1) and 1/(1 - t) (inf at t = 1): the reported time within
+    0.05 of 1, as LSODA reports it."""
+    with pytest.raises(SimulationError) as info:
+        simulate(NATIVE, name, method="DOPRI5")
+    assert abs(failure_time(str(info.value)) - 1.0) < 0.05, str(info.value)
+    with pytest.raises(SimulationError) as info:
+        simulate(NATIVE, name, method="LSODA")
+    assert abs(failure_time(str(info.value)) - 1.0) < 0.05, str(info.value)
+
+
+@pytest.mark.xfail(strict=True, raises=ZeroDivisionError,
+                   reason="the native rhs raises ZeroDivisionError through dopri5.integrate; "
+                          "NativeSolver.run does not turn it into a SimulationError")
+def test_division_by_zero_in_the_native_rhs_is_a_simulation_error():
+    """sin(t)/t at t = 0: LSODA says 'evaluating the model failed after time 0'."""
+    with pytest.raises(SimulationError) as info:
+        simulate(NATIVE, "ZeroOverZero", method="LSODA")
+    assert failure_time(str(info.value)) == 0.0
+    with pytest.raises(SimulationError) as info:
+        simulate(NATIVE, "ZeroOverZero", method="DOPRI5")
+    assert abs(failure_time(str(info.value))) < 0.05
+
+
+# 5. the output interval bounds the step ---------------------------------------------------
+def test_output_interval_bounds_the_step():
+    """Decay over 1 s: 1 ms outputs take >= 1000 steps; 0.25 s outputs take far fewer (the
+    bound, not the accuracy, sets the count); both within 1e-8 of exp(-2 t)."""
+    fine = simulate(NATIVE, "Decay", interval=1e-3, tolerance=1e-8)
+    coarse = simulate(NATIVE, "Decay", interval=0.25, tolerance=1e-8)
+    assert fine.stats.method == coarse.stats.method == "DOPRI5"
+    assert fine.stats.steps >= 1000 and len(fine.time) == 1001
+    assert coarse.stats.steps < 200
+    for res in (fine, coarse):
+        np.testing.assert_allclose(res["x"], np.exp(-2 * res.time), rtol=1e-7, atol=0)
+
+
+# 6. sampled models ------------------------------------------------------------------------
+@pytest.mark.parametrize("name, discrete, real", [
+    ("Clock", ["ticks", "atEnd"], ["held", "doubled", "t_tick", "x"]),
+    ("SampledPI", [], ["u", "xi", "w"]),
+    ("RateLimited", [], ["limiter.y", "limiter.dY", "integral"]),
+])
+def test_sampled_model_dopri5_equals_lsoda(name, discrete, real):
+    """Integer/Boolean trajectories identical; reals within 1e-6 (DOPRI5 at the default
+    tolerance 1e-6, LSODA at 1e-11: at 1e-9 LSODA itself is 9e-6 off the exact SampledPI)."""
+    a = simulate(EVENTS, name)
+    b = simulate(EVENTS, name, tolerance=1e-11, method="LSODA")
+    assert a.stats.method == "DOPRI5" and b.stats.method == "LSODA"
+    assert a.stats.time_events == b.stats.time_events > 0
+    np.testing.assert_array_equal(a.time, b.time)
+    for v in discrete:
+        np.testing.assert_array_equal(a[v], b[v], err_msg=v)
+    for v in real:
+        np.testing.assert_allclose(a[v], b[v], atol=1e-6, rtol=0, err_msg=v)
+
+
+def test_sampled_pi_dopri5_matches_the_exact_zoh_recursion():
+    """Between samples the plant is linear with a held input: w(k+1) = a w(k) + b u(k) with
+    a = exp(-d T/J), b = (1 - a)/d; DOPRI5 within 1e-10 of the recursion."""
+    J, d, Kp, Ki, T, w_ref = 0.5, 0.2, 2.0, 5.0, 1e-3, 10.0
+    res = simulate(EVENTS, "SampledPI", interval=T)
+    a = math.exp(-d * T / J)
+    b = (1 - a) / d
+    w, xi, ws, us = 0.0, 0.0, [], []
+    for _ in range(len(res.time)):
+        e = w_ref - w
+        xi += T * e
+        u = Kp * e + Ki * xi
+        ws.append(w)
+        us.append(u)
+        w = a * w + b * u
+    assert res.stats.method == "DOPRI5" and len(res.time) == 1001
+    np.testing.assert_allclose(res["w"], ws, atol=1e-10, rtol=0)
+    np.testing.assert_allclose(res["u"], us, atol=1e-10, rtol=0)
