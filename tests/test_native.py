@@ -97,6 +97,12 @@ def test_default_method_is_dopri5_and_decay_matches_exp():
     np.testing.assert_allclose(res["x"], np.exp(-2 * res.time), rtol=1e-7, atol=0)
 
 
+def test_parameter_override_reaches_the_native_knowns():
+    res = simulate(NATIVE, "Decay", tolerance=1e-8, params={"a": 3.0})
+    assert res.stats.method == "DOPRI5"
+    np.testing.assert_allclose(res["x"], np.exp(-3 * res.time), rtol=1e-7, atol=0)
+
+
 def test_damped_mass_spring_matches_analytic():
     """J phi'' + d phi' + k phi = 0 (J = 0.5, k = 8, d = 0.2, phi(0) = 1) at tolerance 1e-8:
     within 1e-6 over 5 s."""
@@ -164,6 +170,20 @@ def test_bouncing_ball_rk45_bounce_times_match_dopri5(balls):
     rk45 = simulate(EVENTS, "BouncingBall", tolerance=1e-8, method="RK45")
     other = bounces(rk45)
     assert len(other) == 4 and np.max(np.abs(bounces(balls[None]) - other)) < 1e-6, other
+
+
+def test_plant_mt_dopri5_matches_lsoda():
+    """PlantMT over 2.5 s (B1 release, cranking, ignition): every compared signal within 1e-4
+    of LSODA's, relative to its range (measured: 2e-5); the same events."""
+    path, name = MODELS["PlantMT"]
+    a = simulate(path, name, stop=2.5)
+    b = simulate(path, name, stop=2.5, method="LSODA")
+    assert a.stats.method == "DOPRI5"
+    assert (a.stats.state_events, a.stats.time_events) == \
+        (b.stats.state_events, b.stats.time_events)
+    np.testing.assert_array_equal(a.time, b.time)
+    for v in ("plant.w_eng", "plant.v", "plant.jerk", "plant.tau_TI", "plant.mg1.tau"):
+        assert np.max(np.abs(a[v] - b[v])) <= 1e-4 * np.ptp(b[v]), v
 
 
 # 3. fallbacks -----------------------------------------------------------------------------
@@ -241,6 +261,19 @@ def test_non_finite_derivative_is_a_simulation_error_with_its_time(name):
     with pytest.raises(SimulationError) as info:
         simulate(NATIVE, name, method="LSODA")
     assert abs(failure_time(str(info.value)) - 1.0) < 0.05, str(info.value)
+
+
+def test_singular_linear_system_in_the_native_rhs_names_system_and_time():
+    """[m 1; 1 m] with m = max(2 - t, 1): singular from t = 1 (DOPRI5 says 1 within 0.05;
+    before that a = b = 1, so y = 2 t)."""
+    with pytest.raises(SimulationError) as info:
+        simulate(NATIVE, "SingularFromOne", method="DOPRI5")
+    text = str(info.value)
+    assert "linear system 1 (a) is singular" in text
+    assert abs(failure_time(text) - 1.0) < 0.05, text
+    res = simulate(NATIVE, "SingularFromOne", stop=0.9)
+    assert res.stats.method == "DOPRI5"
+    np.testing.assert_allclose(res["y"], 2 * res.time, atol=1e-9)
 
 
 @pytest.mark.xfail(strict=True, raises=ZeroDivisionError,
