@@ -291,15 +291,29 @@ def test_division_by_zero_in_the_native_rhs_is_a_simulation_error():
 
 # 5. the output interval bounds the step ---------------------------------------------------
 def test_output_interval_bounds_the_step():
-    """Decay over 1 s: 1 ms outputs take >= 1000 steps; 0.25 s outputs take far fewer (the
-    bound, not the accuracy, sets the count); both within 1e-8 of exp(-2 t)."""
+    """Decay over 1 s: 1 ms outputs take >= 1000 steps, 0.1 ms >= 10000 (more than one
+    native call's step budget); 0.25 s outputs take far fewer (the bound, not the accuracy,
+    sets the count); all within 1e-7 relative of exp(-2 t)."""
     fine = simulate(NATIVE, "Decay", interval=1e-3, tolerance=1e-8)
+    finer = simulate(NATIVE, "Decay", interval=1e-4, tolerance=1e-8)
     coarse = simulate(NATIVE, "Decay", interval=0.25, tolerance=1e-8)
-    assert fine.stats.method == coarse.stats.method == "DOPRI5"
+    assert fine.stats.method == finer.stats.method == coarse.stats.method == "DOPRI5"
     assert fine.stats.steps >= 1000 and len(fine.time) == 1001
+    assert finer.stats.steps >= 10000 and len(finer.time) == 10001
     assert coarse.stats.steps < 200
-    for res in (fine, coarse):
+    for res in (fine, finer, coarse):
         np.testing.assert_allclose(res["x"], np.exp(-2 * res.time), rtol=1e-7, atol=0)
+
+
+def test_stiff_model_runs_and_notes_the_stiffness():
+    """x' = -L (x - cos t), x(0) = 0: x = L (L cos t + sin t - L e^(-L t))/(L^2 + 1);
+    DOPRI5 within 1e-5 of it, with a note recommending LSODA."""
+    res = simulate(NATIVE, "Stiff")
+    L, t = 1e5, res.time
+    exact = L * (L * np.cos(t) + np.sin(t) - L * np.exp(-L * t)) / (L * L + 1)
+    assert res.stats.method == "DOPRI5"
+    np.testing.assert_allclose(res["x"], exact, atol=1e-5)
+    assert any("stiffness" in n and "LSODA" in n for n in res.stats.notes), res.stats.notes
 
 
 # 6. sampled models ------------------------------------------------------------------------
