@@ -7,6 +7,7 @@ cache imports neither sympy, lark nor networkx. The generated module (see
     parameters(given) -> list[float]   # given[i] is None (use the binding) or a value;
                                        # bindings are evaluated in dependency order
     bind(knowns) -> dict of closures   # knowns = parameters + discrete_starts
+    bind_parameters(knowns) -> bind    # the same in two levels: parameters fixed once
         "starts"()            -> list  state start values (guesses for initialization)
         "rhs"(t, x)           -> ndarray  state derivatives (x: float64 ndarray)
         "outputs"(t, x)       -> list  distinct values; output_names[i] is at output_columns[i]
@@ -112,6 +113,11 @@ class CompiledModel:
     def bind(self, knowns: list) -> dict:
         """The model's functions for these knowns (parameters + discrete values)."""
         return self.namespace()["bind"](knowns)
+
+    def binder(self, knowns: list):
+        """`bind` with the parameters of `knowns` fixed: binder(knowns) -> the functions;
+        what depends on parameters only is computed once (a rebind at an event is cheap)."""
+        return self.namespace()["bind_parameters"](knowns)
 
 
 def marshal_code(source: str, filename: str) -> tuple[bytes, str]:

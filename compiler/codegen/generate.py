@@ -259,12 +259,16 @@ class Generator:
         bind_at = len(lines)
         lines.append("def bind(p):")
         ind = "    "
-        if prog.knowns:
-            lines.append(f"{ind}{', '.join(em.code_of(k) for k in prog.knowns)}, = p")
+        n = len(params)
+        codes = [em.code_of(k) for k in prog.knowns]
+        fixed, varying = self.split_bind_steps(prog.bind_steps, prog.knowns[n:])
+        outer = em.items(fixed, ind, "None")  # parameters only: computed once per run
+        if codes[n:]:
+            lines.append(f"{ind}{', '.join(codes[n:])}, = p[{n}:]")
         for item in prog.steps:
             if isinstance(item, LinearSolve):
                 lines += em.linear_setup(item, ind)
-        lines += em.items(prog.bind_steps, ind, "None")
+        lines += em.items(varying, ind, "None")
         for item in prog.steps:
             if isinstance(item, NewtonSolve):
                 lines += em.newton_setup(item, ind)
@@ -278,7 +282,9 @@ class Generator:
         lines += self.relation_functions(em, ind)
         event_lines, event_names = self.event_code.functions(em, ind)
         lines += event_lines
-        lines += self.native_functions(em, lines[bind_at:], ind)
+        unpack = [f"{ind}{', '.join(codes[:n])}, = p"] if n else []
+        lines += self.native_functions(em, lines[bind_at:bind_at + 1] + unpack + outer +
+                                       lines[bind_at + 1:], ind)
         event_names = tuple(event_names) + (("native_knowns",) if self.native_source else ())
         lines.append(f"{ind}return {{'starts': starts, 'rhs': rhs, 'outputs': outputs, "
                      + "".join(f"'{n}': {n}, " for n in event_names) +
@@ -286,7 +292,33 @@ class Generator:
                      f"'init_residuals': init_residuals, 'crossings': crossings, "
                      f"'outputs_many': outputs_many, 'init_residuals_many': init_residuals_many, "
                      f"'time_events': time_events}}")
+        lines[bind_at:] = self.two_level_bind(lines[bind_at:], codes[:n], outer)
         return "\n".join(lines) + "\n"
+
+    def split_bind_steps(self, steps, hybrid) -> tuple[list, list]:
+        """(steps that read parameters only, steps that read hybrid knowns, directly or
+        through an earlier step)."""
+        varying_names, fixed, varying = set(hybrid), [], []
+        for item in steps:
+            if uses(item) & varying_names:
+                varying.append(item)
+                varying_names |= set(defines(item))
+            else:
+                fixed.append(item)
+        return fixed, varying
+
+    def two_level_bind(self, bind_lines, param_codes, outer) -> list[str]:
+        """`bind_parameters(p)` unpacks the parameters and computes what depends on them
+        only, once per run; the `bind(p)` it returns unpacks the hybrid knowns (a rebind at
+        an event does only that part). `bind(p)` at module level does both."""
+        lines = ["def bind_parameters(p):"]
+        if param_codes:
+            lines.append(f"    {', '.join(param_codes)}, = p[:{len(param_codes)}]")
+        lines += outer
+        lines += ["    " + line if line else line for line in bind_lines]
+        lines += ["    return bind", "", "", "def bind(p):",
+                  "    return bind_parameters(p)(p)"]
+        return lines
 
     def native_functions(self, em, bind_lines, ind) -> list[str]:
         """The numba rhs/crossings (self.native_source) and the bind closure that fills their

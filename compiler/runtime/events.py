@@ -42,7 +42,8 @@ class Events:
                                 if not is_time]
         self.state_events = 0
         self.time_events = 0
-        self.fns = compiled.bind(self.knowns)
+        self.binder = compiled.binder(self.knowns)  # parameters fixed for the run
+        self.fns = self.binder(self.knowns)
 
     @property
     def any(self) -> bool:
@@ -55,7 +56,7 @@ class Events:
         return [test(v) for test, v in zip(self.tests, g)]
 
     def rebind(self) -> None:
-        self.fns = self.c.bind(self.knowns)
+        self.fns = self.binder(self.knowns)
 
     def set_values(self, values) -> bool:
         """Freeze new relation values; rebind if any changed."""

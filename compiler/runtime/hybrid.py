@@ -101,7 +101,7 @@ class Hybrid(Events):
     # binding -----------------------------------------------------------------------------
     def rebind(self) -> None:
         """Bind the continuous functions to the current knowns; wrap outputs and rhs."""
-        self.bound_fns = self.c.bind(self.knowns)
+        self.bound_fns = self.binder(self.knowns)
         self.binds += 1
         self.bound_values = [self.knowns[s] for s in self.layout.bound_slots]
         self.fns = self.wrapped(self.bound_fns)
