@@ -162,12 +162,11 @@ def test_bouncing_ball_dopri5_bounce_times_match_analytic_and_lsoda(balls):
     assert res["v"][k[0]] == pytest.approx(-9.81 * bounce_times()[0], rel=1e-6)
 
 
-@pytest.mark.xfail(strict=True, reason="scipy's explicit methods get no max_step: after a "
-                   "bounce one long step goes up and down again, h < 0 holds at both of its "
-                   "ends and the next bounce is missed (the native DOPRI5 steps at most the "
-                   "output interval); the same before the native path (commit d6ddc3f)")
 def test_bouncing_ball_rk45_bounce_times_match_dopri5(balls):
-    rk45 = simulate(EVENTS, "BouncingBall", tolerance=1e-8, method="RK45")
+    """scipy's explicit methods step at most the output interval too: after a bounce, one
+    long step that goes up and down again would hold h < 0 at both of its ends and miss the
+    next bounce (RK45 saw 2 of the 4 before)."""
+    rk45 = simulate(EVENTS, "BouncingBall", tolerance=1e-8, event_points=True, method="RK45")
     other = bounces(rk45)
     assert len(other) == 4 and np.max(np.abs(bounces(balls[None]) - other)) < 1e-6, other
 
@@ -276,11 +275,9 @@ def test_singular_linear_system_in_the_native_rhs_names_system_and_time():
     np.testing.assert_allclose(res["y"], 2 * res.time, atol=1e-9)
 
 
-@pytest.mark.xfail(strict=True, raises=ZeroDivisionError,
-                   reason="the native rhs raises ZeroDivisionError through dopri5.integrate; "
-                          "NativeSolver.run does not turn it into a SimulationError")
 def test_division_by_zero_in_the_native_rhs_is_a_simulation_error():
-    """sin(t)/t at t = 0: LSODA says 'evaluating the model failed after time 0'."""
+    """sin(t)/t at t = 0: LSODA says 'evaluating the model failed after time 0'; the native
+    code computes IEEE (error_model 'numpy'): NaN, reported as a non-finite derivative."""
     with pytest.raises(SimulationError) as info:
         simulate(NATIVE, "ZeroOverZero", method="LSODA")
     assert failure_time(str(info.value)) == 0.0

@@ -7,8 +7,10 @@ the closure `native_knowns()` that the Python `bind` returns: one rebind at an e
 the native functions their new discrete values too. The statements themselves are the scalar
 ones of emit.py (plain floats, `math` functions, conditional expressions), which numba
 compiles as they are; what differs:
-* a singular linear system returns its number + 1 instead of raising (the runtime repeats
-  the failing call in Python for the message);
+* a singular linear system returns its number + 1 instead of raising (the runtime names the
+  system in its message);
+* arithmetic follows IEEE (numba's error_model "numpy"): a division by zero or a domain
+  error gives inf or NaN, which the integrator reports as a non-finite derivative;
 * systems solved by numpy's LU or by Newton iteration are not emitted natively (the model
   then runs on the Python path, and `CompiledModel.native_problem` says why).
 """
@@ -63,7 +65,7 @@ def functions(gen, em: Emitter, bind_names: frozenset) -> tuple[str, tuple]:
     text = []
     for name, args, body in zip(("rhs", "crossings"), ("t, x, k, dx", "t, x, k, g"), bodies):
         used = _free_names(body)
-        text += ["@njit(SIGNATURE, cache=True)", f"def {name}({args}):"]
+        text += ['@njit(SIGNATURE, cache=True, error_model="numpy")', f"def {name}({args}):"]
         text += [line for line, n in zip(loads, free) if n in used]
         text += body + ["", ""]
     return "\n".join(text), tuple(free)

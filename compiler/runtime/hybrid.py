@@ -601,7 +601,7 @@ class HybridIntegration(Integration):
         method, tol = self.opts["method"], self.opts["tolerance"]
         nominals = set(self.c.state_nominals)
         kwargs = dict(rtol=tol, atol=tol * nominals.pop() if len(nominals) == 1 else
-                      tol * np.asarray(self.c.state_nominals))
+                      tol * np.asarray(self.c.state_nominals), max_step=self.opts["interval"])
         if first_step:
             kwargs["first_step"] = first_step
         if method in ("BDF", "Radau", "LSODA") and self.c.has_jacobian:

@@ -14,6 +14,9 @@ when-clauses, sample(), pre() and discrete equations are refused with a clear me
 that half lands. Outputs are recorded inside the loop, with the relation values of their
 segment.
 
+Every method steps at most the output interval: a relation that changes twice within one
+step (a bouncing ball's height going up and down again) would otherwise go unseen.
+
 Method choice (`method=None`, or 'auto'): DOPRI5 when numba is installed and the model has a
 native form, else LSODA. DOPRI5 is the Dormand-Prince 5(4) pair (RK45's method) compiled with
 the model's functions (native.py, dopri5.py): whole segments run in machine code, and only
@@ -371,7 +374,8 @@ class Integration:
 
         method = self.opts["method"]
         tol = self.opts["tolerance"]
-        kwargs = dict(rtol=tol, atol=tol * np.asarray(self.c.state_nominals))
+        kwargs = dict(rtol=tol, atol=tol * np.asarray(self.c.state_nominals),
+                      max_step=self.opts["interval"])
         if first_step:
             kwargs["first_step"] = first_step
         if method in STIFF and self.c.has_jacobian:
