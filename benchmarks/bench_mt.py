@@ -1,6 +1,6 @@
 """Speed of the mode-transition study: three strategies of one case, and the cost of a DCCS sample.
 
-    python benchmarks/bench_mt.py [--case nominal] [--method DOP853] [--repeat 1]
+    python benchmarks/bench_mt.py [--case nominal] [--methods auto DOP853] [--repeat 1]
 
 Prints the compile time of PSHEV.Scenarios.ModeTransition (cold, in this process with an empty
 cache), the wall time of BC, TCRL and TCRL-ADFC on one case (2.5 simulated seconds each, 2500
@@ -28,7 +28,8 @@ sys.path.insert(0, str(ROOT))
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--case", default="nominal", help="nominal, case1, case2, case3")
-    ap.add_argument("--method", default="DOP853")
+    ap.add_argument("--methods", nargs="+", default=["auto", "DOP853"],
+                    help="integration methods to compare (auto: the native DOPRI5 if numba)")
     ap.add_argument("--repeat", type=int, default=1, help="runs per strategy (best is kept)")
     args = ap.parse_args()
     os.environ["PSHEV_CACHE"] = tempfile.mkdtemp(prefix="pshev-bench-mt-")
@@ -41,22 +42,31 @@ def main():
     compiled = m.compiled()
     print(f"compile (cold): {time.perf_counter() - t0:.2f} s")
     specs = study.default_specs([args.case], [1, 2, 3], 7.0)
-    runs = []
-    for spec in specs:
-        best = None
-        for _ in range(args.repeat):
-            r = study.run_one(compiled, spec, method=args.method)
-            best = r if best is None or r.wall < best.wall else best
-        runs.append(best)
-        st = best.result.stats
-        print(f"{C.STRATEGIES[spec.strategy]:<10} wall {best.wall:6.2f} s for {best.simulated:.2f} s "
-              f"({best.simulated / best.wall:5.2f}x real time); steps {st.steps}, rhs {st.rhs_calls}, "
-              f"time events {st.time_events}, state events {st.state_events}; "
-              f"|jerk| max {best.metrics.jerk_max:.2f}")
-    total = sum(r.wall for r in runs)
-    print(f"three strategies together: {total:.2f} s wall for {runs[0].simulated:.2f} s simulated "
-          f"= {study.realtime_factor(runs):.2f}x real time")
-    sample_cost(compiled, specs[-1], args.method, study)
+    for method in args.methods:
+        method = None if method == "auto" else method
+        t0 = time.perf_counter()
+        warm = study.run_one(compiled, specs[0], method=method)  # native code compiles here
+        print(f"\nmethod {warm.result.stats.method}: first run {time.perf_counter() - t0:.2f} s "
+              f"(native compilation {warm.result.stats.wall.get('native load', 0.0):.2f} s)")
+        runs = [best_of(compiled, spec, method, args.repeat, study) for spec in specs]
+        for spec, best in zip(specs, runs):
+            st = best.result.stats
+            print(f"{C.STRATEGIES[spec.strategy]:<10} wall {best.wall:6.2f} s for "
+                  f"{best.simulated:.2f} s ({best.simulated / best.wall:5.2f}x real time); "
+                  f"steps {st.steps}, rhs {st.rhs_calls}, time events {st.time_events}, "
+                  f"state events {st.state_events}; |jerk| max {best.metrics.jerk_max:.4f}")
+        total = sum(r.wall for r in runs)
+        print(f"three strategies together: {total:.2f} s wall for {runs[0].simulated:.2f} s "
+              f"simulated = {study.realtime_factor(runs):.2f}x real time")
+        sample_cost(compiled, specs[-1], method, study)
+
+
+def best_of(compiled, spec, method, repeat, study):
+    best = None
+    for _ in range(repeat):
+        r = study.run_one(compiled, spec, method=method)
+        best = r if best is None or r.wall < best.wall else best
+    return best
 
 
 def sample_cost(compiled, spec, method, study):

@@ -2,8 +2,9 @@
 
 The compiled model is compiled once; every run changes parameters only (strategy, j_set, the
 case's mass, slope, controller TI damping and estimation errors), so nothing is recompiled.
-`simulate` is compiler.runtime.simulate (scipy's DOP853 by default: on this model it gives the
-same jerk as LSODA and RK45 at tolerance 1e-8 within 2e-3 m/s^3, in the least wall time).
+`simulate` is compiler.runtime.simulate with its default method (the native DOPRI5 when numba
+is installed: on the nominal case it gives the maximum jerk of scipy's DOP853 within 2e-5
+m/s^3, in a third of its wall time; LSODA otherwise).
 """
 from __future__ import annotations
 
@@ -18,7 +19,7 @@ import numpy as np
 from . import cases as C
 from .metrics import ARMS_WINDOW, RunMetrics, run_metrics
 
-METHOD = "DOP853"
+METHOD = None  # the runtime's default (auto: native DOPRI5, else LSODA)
 TOLERANCE = 1e-6
 INTERVAL = 1e-3
 
@@ -66,7 +67,7 @@ def scenario_params(spec: RunSpec, prefix: str = "") -> dict:
 
 
 def run_one(compiled, spec: RunSpec, start=None, stop=None, t_from: float = C.T_MT,
-            arms_window: float = ARMS_WINDOW, method: str = METHOD) -> Run:
+            arms_window: float = ARMS_WINDOW, method: str | None = METHOD) -> Run:
     """Simulate one (case, strategy) and compute its metrics."""
     from compiler.runtime import simulate
 

@@ -30,7 +30,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="integration time of the A_RMS running RMS (s)")
     parser.add_argument("--start", type=float, help="start time (default 3.0 s)")
     parser.add_argument("--stop", type=float, help="stop time (default 5.5 s)")
-    parser.add_argument("--method", default="DOP853", help="integration method")
+    parser.add_argument("--method", default=None,
+                        help="integration method (default: auto, the native DOPRI5 when "
+                             "numba is installed, else LSODA)")
     parser.add_argument("--json", action="store_true", help="print the table as JSON")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
