@@ -99,8 +99,10 @@ def simulate_both(m, n, stop, tol, method):
                                            method=method, progress=False))
     rhs = hand_chain_rhs(n)
     times = np.linspace(0, stop, 501)
-    sol, t_hand = timed(lambda: solve_ivp(rhs, (0, stop), np.zeros(2 * n), method=method,
-                                          t_eval=times, rtol=tol, atol=tol))
+    hand = "RK45" if method == "DOPRI5" else method  # scipy's copy of the same method
+    sol, t_hand = timed(lambda: solve_ivp(rhs, (0, stop), np.zeros(2 * n), method=hand,
+                                          t_eval=times, rtol=tol, atol=tol,
+                                          max_step=stop / 500))  # as ours: the interval
     err = np.max(np.abs(res[f"inertia[{n}].w"] - sol.y[2 * n - 1]))
     return t_ours, t_hand, err, res.stats.rhs_calls, sol.nfev
 

@@ -14,7 +14,7 @@ Both implementations use the same method and tolerances; the table gives wall ti
 `--repeat`), integrator steps, rhs calls and events, and the ratio ours / hand-written. The
 targets: the sampled case at least 10x faster than real time and at most 1.5x the hand-written.
 
-    /work/venv/bin/python benchmarks/bench_events.py [--methods RK45 LSODA] [--repeat 3]
+    /work/venv/bin/python benchmarks/bench_events.py [--methods RK45 LSODA DOPRI5] [--repeat 3]
 """
 from __future__ import annotations
 
@@ -56,8 +56,10 @@ def controller(w_l, xi, p=P):
 
 
 def drivetrain_by_hand(method, tol, use_solve_ivp=False):
-    """(final load speed, steps, rhs calls, samples)."""
+    """(final load speed, steps, rhs calls, samples); DOPRI5 by hand is scipy's RK45."""
     import scipy.integrate as si
+
+    method = "RK45" if method == "DOPRI5" else method
 
     n = int(round(P["stop"] / P["T"]))
     u, xi = [0.0], 0.0
@@ -164,6 +166,7 @@ def choose(t, w, config, k, fn):
 
 def coupled_clutches_by_hand(method, tol):
     """(final state, steps, rhs calls, events) of a configuration-switching solve_ivp loop."""
+    method = "RK45" if method == "DOPRI5" else method  # scipy's copy of the same method
     from scipy.integrate import solve_ivp
 
     y = np.array([0, 0, 0, 0, 10.0, 0, 0, 0])  # phi1..4, w1..4
@@ -258,7 +261,7 @@ def interleaved(runs, repeat):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--methods", nargs="+", default=["RK45", "LSODA"])
+    ap.add_argument("--methods", nargs="+", default=["RK45", "LSODA", "DOPRI5"])
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args(argv)
     import scipy.integrate  # noqa: F401  (imported once, outside the timings)

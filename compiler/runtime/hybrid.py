@@ -38,7 +38,7 @@ import numpy as np
 from pshev_dsl.diagnostics import SimulationError, Span
 from compiler.runtime.events import Events
 from compiler.runtime.initialization import initialize
-from compiler.runtime.simulation import Integration, record
+from compiler.runtime.simulation import Integration, max_step, record
 
 MAX_ITERATIONS = 50
 MAX_INIT_ITERATIONS = 20
@@ -601,7 +601,7 @@ class HybridIntegration(Integration):
         method, tol = self.opts["method"], self.opts["tolerance"]
         nominals = set(self.c.state_nominals)
         kwargs = dict(rtol=tol, atol=tol * nominals.pop() if len(nominals) == 1 else
-                      tol * np.asarray(self.c.state_nominals), max_step=self.opts["interval"])
+                      tol * np.asarray(self.c.state_nominals), max_step=max_step(self.opts))
         if first_step:
             kwargs["first_step"] = first_step
         if method in ("BDF", "Radau", "LSODA") and self.c.has_jacobian:

@@ -187,6 +187,12 @@ def _method(method) -> str:
                      f"{', '.join(METHODS + (DEFAULT_METHOD,))}")
 
 
+def max_step(opts) -> float:
+    """The longest step: the output interval, with room for its rounding (a segment of one
+    interval between two samples is one step, not one and a sliver)."""
+    return opts["interval"] * (1 + 1e-6)
+
+
 def output_times(start: float, stop: float, interval: float) -> np.ndarray:
     """start, start + interval, ..., with stop itself as the last point."""
     if stop <= start:
@@ -365,7 +371,7 @@ class Integration:
         return NativeSolver(self.opts["native"], self.events, t0, x0, t_bound, tol,
                             tol * np.asarray(self.c.state_nominals), first_step,
                             stiff_check=True, eps=getattr(self, "crossing_eps", 0.0),
-                            max_step=self.opts["interval"])
+                            max_step=max_step(self.opts))
 
     def solver(self, t0, x0, t_bound, first_step=None):
         if self.opts.get("native"):
@@ -375,7 +381,7 @@ class Integration:
         method = self.opts["method"]
         tol = self.opts["tolerance"]
         kwargs = dict(rtol=tol, atol=tol * np.asarray(self.c.state_nominals),
-                      max_step=self.opts["interval"])
+                      max_step=max_step(self.opts))
         if first_step:
             kwargs["first_step"] = first_step
         if method in STIFF and self.c.has_jacobian:
