@@ -351,3 +351,21 @@ def test_sampled_pi_dopri5_matches_the_exact_zoh_recursion():
     assert res.stats.method == "DOPRI5" and len(res.time) == 1001
     np.testing.assert_allclose(res["w"], ws, atol=1e-10, rtol=0)
     np.testing.assert_allclose(res["u"], us, atol=1e-10, rtol=0)
+
+
+# 7. auto keeps compile times short -----------------------------------------------------------
+def test_auto_takes_lsoda_for_native_code_that_would_compile_long(monkeypatch):
+    """Above NATIVE_AUTO_MAX_LINES of native code, auto runs LSODA and says why in the
+    statistics; DOPRI5 asked for by name still compiles and runs it. Both match exp(-2 t)."""
+    from compiler.runtime import simulation
+
+    small = simulate(NATIVE, "Decay", tolerance=1e-8)
+    assert small.stats.method == "DOPRI5" and not small.stats.notes
+    monkeypatch.setattr(simulation, "NATIVE_AUTO_MAX_LINES", 3)
+    auto = simulate(NATIVE, "Decay", tolerance=1e-8)
+    assert auto.stats.method == "LSODA"
+    assert any("would take long to compile" in n for n in auto.stats.notes), auto.stats.notes
+    forced = simulate(NATIVE, "Decay", tolerance=1e-8, method="DOPRI5")
+    assert forced.stats.method == "DOPRI5"
+    for res in (auto, forced):
+        np.testing.assert_allclose(res["x"], np.exp(-2 * res.time), rtol=1e-6)

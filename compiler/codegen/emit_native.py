@@ -52,8 +52,8 @@ class NativeEmitter(Emitter):
 def functions(gen, em: Emitter, bind_names: frozenset) -> tuple[str, tuple]:
     """(source of the native rhs and crossings, names of the knowns array in order).
 
-    `bind_names`: the local names of the Python `bind` (what a native function may read
-    from the knowns array). Raises Unsupported for what has no native form."""
+    `bind_names`: the knowns and hoisted values the Python `bind` defines (what a native
+    function may read from the knowns array). Raises Unsupported for what has no native form."""
     nem = NativeEmitter(em)
     bodies = [_rhs_body(gen, nem), _crossings_body(gen, nem)]
     free = sorted(set().union(*(_free_names(b) for b in bodies)) - GLOBALS,
@@ -106,17 +106,3 @@ def _free_names(body: list[str]) -> set:
 def _name_order(name: str):
     digits = "".join(c for c in name if c.isdigit())
     return (name.rstrip("0123456789"), int(digits) if digits else -1, name)
-
-
-def bind_locals(bind_lines: list[str]) -> frozenset:
-    """The names the Python `bind` function defines (its parameters' unpacking, its steps)."""
-    tree = ast.parse("\n".join(bind_lines))
-    fn = tree.body[0]
-    names = set()
-    for node in fn.body:
-        for sub in ast.walk(node) if not isinstance(node, ast.FunctionDef) else ():
-            if isinstance(sub, ast.Name) and isinstance(sub.ctx, ast.Store):
-                names.add(sub.id)
-        if isinstance(node, ast.FunctionDef):
-            names.add(node.name)
-    return frozenset(names)

@@ -282,9 +282,8 @@ class Generator:
         lines += self.relation_functions(em, ind)
         event_lines, event_names = self.event_code.functions(em, ind)
         lines += event_lines
-        unpack = [f"{ind}{', '.join(codes[:n])}, = p"] if n else []
-        lines += self.native_functions(em, lines[bind_at:bind_at + 1] + unpack + outer +
-                                       lines[bind_at + 1:], ind)
+        bound = set(codes) | {em.code_of(t) for item in prog.bind_steps for t in defines(item)}
+        lines += self.native_functions(em, frozenset(bound), ind)
         event_names = tuple(event_names) + (("native_knowns",) if self.native_source else ())
         lines.append(f"{ind}return {{'starts': starts, 'rhs': rhs, 'outputs': outputs, "
                      + "".join(f"'{n}': {n}, " for n in event_names) +
@@ -320,14 +319,13 @@ class Generator:
                   "    return bind_parameters(p)(p)"]
         return lines
 
-    def native_functions(self, em, bind_lines, ind) -> list[str]:
+    def native_functions(self, em, bound: frozenset, ind) -> list[str]:
         """The numba rhs/crossings (self.native_source) and the bind closure that fills their
-        knowns array; nothing, with the reason in self.native_problem, when there is no
-        native form."""
+        knowns array (`bound`: the names bind defines, knowns and hoisted values); nothing,
+        with the reason in self.native_problem, when there is no native form."""
         self.native_source, self.native_problem = "", ""
         try:
-            names = emit_native.bind_locals(bind_lines + [f"{ind}return None"])
-            self.native_source, free = emit_native.functions(self, em, names)
+            self.native_source, free = emit_native.functions(self, em, bound)
         except (Unsupported, CodegenError) as e:
             self.native_problem = str(e) or type(e).__name__
             return []

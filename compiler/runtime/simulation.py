@@ -18,7 +18,8 @@ Every method steps at most the output interval: a relation that changes twice wi
 step (a bouncing ball's height going up and down again) would otherwise go unseen.
 
 Method choice (`method=None`, or 'auto'): DOPRI5 when numba is installed and the model has a
-native form, else LSODA. DOPRI5 is the Dormand-Prince 5(4) pair (RK45's method) compiled with
+native form of at most NATIVE_AUTO_MAX_LINES lines (numba's compile time grows faster than the
+code: a 400-inertia chain would take ~40 s), else LSODA; the statistics say why. DOPRI5 is the Dormand-Prince 5(4) pair (RK45's method) compiled with
 the model's functions (native.py, dopri5.py): whole segments run in machine code, and only
 events, samples and output buffers come back to Python. It detects stiffness (Hairer's test)
 and says so in the statistics; LSODA then is the better choice: it switches between
@@ -46,6 +47,7 @@ STIFF = ("BDF", "Radau", "LSODA")
 NATIVE = "DOPRI5"
 DEFAULT_METHOD = "auto"  # DOPRI5 when it can run natively, else LSODA
 FALLBACK_METHOD = "LSODA"
+NATIVE_AUTO_MAX_LINES = 1200  # auto compiles native code up to this size (~5 s, once)
 MAX_OUTPUT_POINTS = 10_000_000
 SPARSE_MIN_STATES = 60  # BDF/Radau get a sparse Jacobian from this size if it is sparse
 MAX_INIT_EVENT_ITERATIONS = 20
@@ -85,9 +87,10 @@ def simulate(compiled, start=None, stop=None, interval=None, tolerance=None, met
     wall["initialization"] = _time.perf_counter() - t
     times = output_times(opts["start"], opts["stop"], opts["interval"])
     t = _time.perf_counter()
-    opts["native"] = native_functions(compiled, opts)
+    notes: list = []
+    opts["native"] = native_functions(compiled, opts, notes)
     wall["native load"] = _time.perf_counter() - t
-    stats = Stats(method=opts["method"], output_points=len(times), **init_stats)
+    stats = Stats(method=opts["method"], output_points=len(times), notes=notes, **init_stats)
     integration = (HybridIntegration if hybrid else Integration)(compiled, events, opts, stats,
                                                                  progress)
     if compiled.n_states and not opts["native"]:  # scipy's import (~0.3 s cold): a phase
@@ -108,8 +111,9 @@ def simulate(compiled, start=None, stop=None, interval=None, tolerance=None, met
     return Result(times, names, values, stats, parameters, output_columns(compiled, names))
 
 
-def native_functions(compiled, opts):
-    """The native (rhs, crossings) for DOPRI5, or None; resolves opts['method'] 'auto'."""
+def native_functions(compiled, opts, notes):
+    """The native (rhs, crossings) for DOPRI5, or None; resolves opts['method'] 'auto'
+    (with a note in `notes` when auto does not take the native path)."""
     method = opts["method"]
     if method not in (DEFAULT_METHOD, NATIVE) or not compiled.n_states:
         if method == DEFAULT_METHOD:
@@ -117,20 +121,34 @@ def native_functions(compiled, opts):
         return None
     from compiler.runtime import native
 
-    layout = compiled.event_layout
-    if layout is not None and layout.assertion_messages:
-        problem = "its assert() equations are checked after every step, in Python"
-        fns = None
-    else:
-        problem = f"the model has no native form: {compiled.native_problem}"
-        fns = native.model_functions(compiled)
+    problem = native_problem(compiled, method)
+    fns = None if problem else native.model_functions(compiled)
     if fns is None and method == NATIVE:
-        why = ("numba is not installed (pip install numba)" if not native.available() else
-               problem)
-        raise UsageError(f"the method {NATIVE} runs compiled code, but {why}; "
+        raise UsageError(f"the method {NATIVE} runs compiled code, but {problem}; "
                          f"choose another method (such as {FALLBACK_METHOD})")
+    if fns is None:
+        notes.append(f"method auto chose {FALLBACK_METHOD}: {problem}")
     opts["method"] = NATIVE if fns is not None else FALLBACK_METHOD
     return fns
+
+
+def native_problem(compiled, method) -> str:
+    """Why the model does not run natively ('' if it can)."""
+    from compiler.runtime import native
+
+    layout = compiled.event_layout
+    if not native.available():
+        return "numba is not installed (pip install numba)"
+    if not compiled.native_source:
+        return f"the model has no native form: {compiled.native_problem}"
+    if layout is not None and layout.assertion_messages:
+        return "its assert() equations are checked after every step, in Python"
+    lines = compiled.native_source.count("\n")
+    if method == DEFAULT_METHOD and lines > NATIVE_AUTO_MAX_LINES:
+        return (f"its native code ({lines} lines) would take long to compile (numba needs "
+                f"~5 ms per line, once: the machine code is cached); method {NATIVE} "
+                "compiles it")
+    return ""
 
 
 def output_columns(compiled, names) -> tuple:
