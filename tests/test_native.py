@@ -369,3 +369,23 @@ def test_auto_takes_lsoda_for_native_code_that_would_compile_long(monkeypatch):
     assert forced.stats.method == "DOPRI5"
     for res in (auto, forced):
         np.testing.assert_allclose(res["x"], np.exp(-2 * res.time), rtol=1e-6)
+
+
+# 8. systems that depend on relations (both paths) ----------------------------------------
+@pytest.mark.parametrize("method", ["LSODA", "DOPRI5"])
+def test_a_system_singular_from_a_time_event_names_that_time(method):
+    """A linear system whose matrix depends on a relation is solved where it is used, not
+    when the functions are bound: singular from t = 0.5 is reported at 0.5 (it was reported
+    'at initialization', from the rebind at the event)."""
+    with pytest.raises(SimulationError) as info:
+        simulate(NATIVE, "SingularLater", method=method)
+    assert "singular at time 0.5" in str(info.value), str(info.value)
+
+
+@pytest.mark.parametrize("method", ["LSODA", "DOPRI5"])
+def test_a_system_regular_while_its_relation_holds_runs(method):
+    """c = 2 while time < 0.5: 2a + b = 1 and a + b = 2 + x give
+    a = -1 - x, so x = exp(-t) - 1. The first binding (relations not yet settled, c = 1:
+    singular) no longer fails the initialization."""
+    res = simulate(NATIVE, "RegularBeforeHalf", method=method, tolerance=1e-9)
+    np.testing.assert_allclose(res["x"], np.exp(-res.time) - 1, atol=1e-7)

@@ -84,7 +84,7 @@ class Generator:
         self.hybrid = events.is_hybrid(self.dae)
         bound, discrete = discrete, events.hybrid_names(self.dae, discrete)
         knowns = params + discrete
-        low = Lowering(self.causal, knowns)
+        low = Lowering(self.causal, knowns, varying=discrete)
         prog = low.run()
         prog.steps = share_subexpressions(prog.steps, low.syms, low.fresh)
         for item in prog.steps:

@@ -75,6 +75,7 @@ class Program:
     outputs: tuple  # names recorded by outputs(), in order
     systems: list = field(default_factory=list)
     constants: set = field(default_factory=set)  # knowns and bind-step targets
+    varying: frozenset = frozenset()  # the knowns that change at events (not parameters)
     memo: dict = field(default_factory=dict)  # hoisted expression -> its bind-time symbol
 
 
@@ -155,10 +156,11 @@ def _first_span(equations):
 class Lowering:
     """Turns a CausalModel into a Program (see module docstring)."""
 
-    def __init__(self, causal, knowns: tuple):
+    def __init__(self, causal, knowns: tuple, varying=()):
         self.causal = causal
         self.syms = Symbols()
         self.knowns = knowns
+        self.varying = frozenset(varying)
         self.systems: list[SystemInfo] = []
         self.temp = count()
 
@@ -173,7 +175,8 @@ class Lowering:
         steps.extend(self.alias_steps(steps))
         states = tuple(s.name for s in c.states)
         derivs = tuple(d.name for d in c.derivatives)
-        prog = Program(states, derivs, self.knowns, [], steps, (), self.systems)
+        prog = Program(states, derivs, self.knowns, [], steps, (), self.systems,
+                       varying=self.varying)
         check_defined(prog)
         hoist(prog, self.syms, self.fresh)
         return prog
@@ -294,7 +297,8 @@ def hoist_steps(prog: Program, steps: list, syms: Symbols, fresh) -> list:
     """Steps over knowns only go to `prog.bind_steps`; the rest keep their varying part."""
     const, memo, kept = prog.constants, prog.memo, []
     for item in steps:
-        if isinstance(item, Step) and names_in(item.expr) <= const:
+        if isinstance(item, Step) and names_in(item.expr) <= const and not (
+                item.guard is not None and names_in(item.expr) & _varying(prog)):
             prog.bind_steps.append(item)
             const.add(item.target)
             continue
@@ -304,6 +308,17 @@ def hoist_steps(prog: Program, steps: list, syms: Symbols, fresh) -> list:
         _hoist_item(item, const, memo, prog.bind_steps, syms, fresh)
         kept.append(item)
     return kept
+
+
+def _varying(prog: Program) -> set:
+    """The varying knowns and the bind steps that read them. A singularity check on these
+    stays out of bind: bind runs before the relations are settled, and the error must carry
+    the time at which the system became singular."""
+    out = set(prog.varying)
+    for item in prog.bind_steps:
+        if names_in(item.expr) & out:
+            out.add(item.target)
+    return out
 
 
 def _hoist_item(item, const, memo, sink, syms, fresh):

@@ -28,7 +28,7 @@ def _span(info):
 
 
 def _fmt_time(t) -> str:
-    return "at initialization" if t is None else f"at time {t:.10g}"
+    return "for these parameter values" if t is None else f"at time {t:.10g}"
 
 
 def singular(info, t) -> SimulationError:
