@@ -21,6 +21,7 @@ from pshev_dsl.diagnostics import SimulationError
 
 MAX_ITERATIONS = 50
 MAX_EVENTS = 100_000
+SIMULTANEOUS = 1e-10  # relative time within which located crossings are one event
 _OPS = {"<": lambda g: g < 0, "<=": lambda g: g <= 0, ">": lambda g: g > 0,
         ">=": lambda g: g >= 0}
 
@@ -119,11 +120,15 @@ class Events:
         return [k for k in self.state_relations if now[k] != frozen[k]]
 
     def locate(self, dense, a: float, b: float, ks) -> float:
-        """Earliest time in (a, b] at which one of the relations `ks` changes."""
+        """Earliest time in (a, b] at which one of the relations `ks` changes; relations that
+        change within SIMULTANEOUS of it (two crossing functions with the same root, one
+        located a rounding error later) change in the same event: its time is the latest of
+        their roots."""
         frozen = self.values()
-        best = b
-        for k in ks:
-            best = min(best, self._locate_one(dense, a, b, k, frozen[k]))
+        roots = [self._locate_one(dense, a, b, k, frozen[k]) for k in ks]
+        first = min(roots, default=b)
+        window = SIMULTANEOUS * max(1.0, abs(first))
+        best = max(r for r in roots if r <= first + window) if roots else b
         self.state_events += 1
         if self.state_events + self.time_events > MAX_EVENTS:
             raise SimulationError(f"more than {MAX_EVENTS} events by time {best:.10g}; the "

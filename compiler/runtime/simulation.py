@@ -14,8 +14,8 @@ when-clauses, sample(), pre() and discrete equations are refused with a clear me
 that half lands. Outputs are recorded inside the loop, with the relation values of their
 segment.
 
-Every method steps at most the output interval: a relation that changes twice within one
-step (a bouncing ball's height going up and down again) would otherwise go unseen.
+The explicit methods step at most the output interval: a relation that changes twice within
+one step (a bouncing ball's height going up and down again) would otherwise go unseen.
 
 Method choice (`method=None`, or 'auto'): DOPRI5 when numba is installed and the model has a
 native form of at most NATIVE_AUTO_MAX_LINES lines (numba's compile time grows faster than the
@@ -44,6 +44,7 @@ from compiler.runtime.result import Result, Stats
 
 METHODS = ("DOPRI5", "RK45", "RK23", "DOP853", "BDF", "Radau", "LSODA")
 STIFF = ("BDF", "Radau", "LSODA")
+EXPLICIT = ("DOPRI5", "RK45", "RK23", "DOP853")
 NATIVE = "DOPRI5"
 DEFAULT_METHOD = "auto"  # DOPRI5 when it can run natively, else LSODA
 FALLBACK_METHOD = "LSODA"
@@ -206,9 +207,12 @@ def _method(method) -> str:
 
 
 def max_step(opts) -> float:
-    """The longest step: the output interval, with room for its rounding (a segment of one
-    interval between two samples is one step, not one and a sliver)."""
-    return opts["interval"] * (1 + 1e-6)
+    """The longest step of the explicit methods: the output interval, with room for its
+    rounding (a segment of one interval between two samples is one step, not one and a
+    sliver). Their step can grow tenfold at once where the error estimate vanishes (a free
+    flight is a parabola), far past a relation that changes twice; the implicit methods grow
+    theirs gradually and keep their long steps on stiff models."""
+    return opts["interval"] * (1 + 1e-6) if opts["method"] in EXPLICIT else math.inf
 
 
 def output_times(start: float, stop: float, interval: float) -> np.ndarray:
