@@ -16,7 +16,7 @@ compiles as they are; what differs:
 """
 from __future__ import annotations
 
-import ast
+import re
 
 from compiler.codegen.emit import Emitter
 from compiler.codegen.lower import LinearSolve, NewtonSolve, needed
@@ -56,15 +56,15 @@ def functions(gen, em: Emitter, bind_names: frozenset) -> tuple[str, tuple]:
     function may read from the knowns array). Raises Unsupported for what has no native form."""
     nem = NativeEmitter(em)
     bodies = [_rhs_body(gen, nem), _crossings_body(gen, nem)]
-    free = sorted(set().union(*(_free_names(b) for b in bodies)) - GLOBALS,
-                  key=_name_order)
+    reads = [_free_names(b) for b in bodies]
+    free = sorted(set().union(*reads) - GLOBALS, key=_name_order)
     unknown = [n for n in free if n not in bind_names]
     if unknown:
         raise Unsupported(f"names without a native value: {', '.join(unknown[:5])}")
     loads = [f"    {n} = k[{i}]" for i, n in enumerate(free)]
     text = []
-    for name, args, body in zip(("rhs", "crossings"), ("t, x, k, dx", "t, x, k, g"), bodies):
-        used = _free_names(body)
+    for name, args, body, used in zip(("rhs", "crossings"), ("t, x, k, dx", "t, x, k, g"),
+                                      bodies, reads):
         text += ['@njit(SIGNATURE, cache=True, error_model="numpy")', f"def {name}({args}):"]
         text += [line for line, n in zip(loads, free) if n in used]
         text += body + ["", ""]
@@ -93,14 +93,24 @@ def _crossings_body(gen, nem) -> list[str]:
     return lines + ["    return 0"]
 
 
+_IDENTIFIER = re.compile(r"(?<![\w.])[A-Za-z_]\w*")
+_KEYWORDS = frozenset("if else elif and or not return pass True False None".split())
+
+
 def _free_names(body: list[str]) -> set:
-    """Names a function body reads before (or without) assigning them."""
-    tree = ast.parse("def f():\n" + "\n".join(body))
+    """Names a function body reads without assigning them (the generated statements are
+    `name = expression`, `if not name: return k`, `dx[i] = ...`: a regular scan is exact
+    for them and far cheaper than parsing large bodies)."""
     loads, stores = set(), set()
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Name):
-            (stores if isinstance(node.ctx, ast.Store) else loads).add(node.id)
-    return loads - stores
+    for line in body:
+        code = line.split("#", 1)[0]
+        target, eq, value = code.partition(" = ")
+        if eq and "[" not in target:
+            stores.add(target.strip())
+        else:
+            value = code
+        loads.update(_IDENTIFIER.findall(value))
+    return loads - stores - _KEYWORDS
 
 
 def _name_order(name: str):
