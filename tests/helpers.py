@@ -12,6 +12,7 @@ The rule, as the MSL regression tests apply it:
 from __future__ import annotations
 
 import csv
+import math
 from pathlib import Path
 
 import numpy as np
@@ -100,3 +101,27 @@ def format_outcome(outcome: dict) -> str:
     for name, (ok, measure) in outcome.items():
         lines.append(f"{'ok  ' if ok else 'FAIL'} {name}: {measure}")
     return "\n".join(lines)
+
+
+def bounce_times(e=0.8, g=9.81, h0=1.0, n=4):
+    """Analytic bounce times of a ball dropped from h0 with restitution e."""
+    t = [math.sqrt(2 * h0 / g)]
+    v = g * t[0]
+    for _ in range(n - 1):
+        v *= e
+        t.append(t[-1] + 2 * v / g)
+    return np.array(t)
+
+
+def sampled_pi_reference(a, b, Kp, Ki, T, w_ref, n):
+    """The exact zero-order-hold recursion of a PI controller sampled every T on the plant
+    w(k+1) = a w(k) + b u(k): (plant speeds, controller outputs) at the n samples."""
+    w, xi, ws, us = 0.0, 0.0, [], []
+    for _ in range(n):
+        e = w_ref - w
+        xi += T * e
+        u = Kp * e + Ki * xi
+        ws.append(w)
+        us.append(u)
+        w = a * w + b * u
+    return np.array(ws), np.array(us)

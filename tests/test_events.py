@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from helpers import model_path, read_csv
+from helpers import bounce_times, model_path, read_csv
 from pshev_dsl.diagnostics import SimulationError
 
 MODELS = model_path("events.pshev")
@@ -26,15 +26,6 @@ def changes(res, name):
     v = res[name]
     i = np.flatnonzero(np.diff(v) != 0) + 1
     return list(zip(res.time[i].tolist(), v[i].tolist()))
-
-
-def bounce_times(e=0.8, g=9.81, h0=1.0, n=4):
-    t = [math.sqrt(2 * h0 / g)]
-    v = g * t[0]
-    for _ in range(n - 1):
-        v *= e
-        t.append(t[-1] + 2 * v / g)
-    return np.array(t)
 
 
 def test_bouncing_ball_bounce_times_match_the_analytic_ones():

@@ -8,7 +8,7 @@ import math
 import numpy as np
 from scipy.signal import cont2discrete
 
-from helpers import model_path
+from helpers import model_path, sampled_pi_reference
 
 
 def simulate(name, **options):
@@ -24,14 +24,8 @@ def test_discrete_pi_matches_the_exact_zoh_discretisation():
                                 np.zeros((1, 1))), T, method="zoh")
     a, b = float(Ad[0, 0]), float(Bd[0, 0])
     n = int(round(stop / T))
-    w, xi, ws, us = 0.0, 0.0, [], []
-    for _ in range(n + 1):  # the controller acts at t = 0, T, ..., then holds u
-        e = w_ref - w
-        xi += T * e
-        u = Kp * e + Ki * xi
-        ws.append(w)
-        us.append(u)
-        w = a * w + b * u
+    # the controller acts at t = 0, T, ..., then holds u
+    ws, us = sampled_pi_reference(a, b, Kp, Ki, T, w_ref, n + 1)
     assert len(res.time) == n + 1 and np.allclose(res.time, T * np.arange(n + 1), atol=1e-12)
     assert np.max(np.abs(res["w"] - np.array(ws))) < 1e-9
     assert np.max(np.abs(res["u"] - np.array(us))) < 1e-8  # recorded after each sample

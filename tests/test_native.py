@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from helpers import PROJECT_ROOT, model_path
+from helpers import PROJECT_ROOT, bounce_times, model_path, sampled_pi_reference
 from pshev_dsl.diagnostics import SimulationError, UsageError
 from compiler.runtime import native
 from compiler.runtime.parameters import knowns as knowns_of
@@ -123,15 +123,6 @@ def test_state_relation_in_the_rhs_switches_at_its_crossing():
     x = np.where(t < t1, np.exp(-2 * t), 0.5 * np.exp(-(t - t1) / 2))
     assert res.stats.method == "DOPRI5" and res.stats.state_events == 1
     np.testing.assert_allclose(res["x"], x, atol=1e-7)
-
-
-def bounce_times(e=0.8, g=9.81, h0=1.0, n=4):
-    t = [math.sqrt(2 * h0 / g)]
-    v = g * t[0]
-    for _ in range(n - 1):
-        v *= e
-        t.append(t[-1] + 2 * v / g)
-    return np.array(t)
 
 
 def bounces(res):
@@ -340,14 +331,7 @@ def test_sampled_pi_dopri5_matches_the_exact_zoh_recursion():
     res = simulate(EVENTS, "SampledPI", interval=T)
     a = math.exp(-d * T / J)
     b = (1 - a) / d
-    w, xi, ws, us = 0.0, 0.0, [], []
-    for _ in range(len(res.time)):
-        e = w_ref - w
-        xi += T * e
-        u = Kp * e + Ki * xi
-        ws.append(w)
-        us.append(u)
-        w = a * w + b * u
+    ws, us = sampled_pi_reference(a, b, Kp, Ki, T, w_ref, len(res.time))
     assert res.stats.method == "DOPRI5" and len(res.time) == 1001
     np.testing.assert_allclose(res["w"], ws, atol=1e-10, rtol=0)
     np.testing.assert_allclose(res["u"], us, atol=1e-10, rtol=0)
