@@ -373,3 +373,15 @@ def test_a_system_regular_while_its_relation_holds_runs(method):
     singular) no longer fails the initialization."""
     res = simulate(NATIVE, "RegularBeforeHalf", method=method, tolerance=1e-9)
     np.testing.assert_allclose(res["x"], np.exp(-res.time) - 1, atol=1e-7)
+
+
+def test_without_numba_auto_runs_lsoda_and_dopri5_says_why(monkeypatch):
+    """numba is optional: without it auto runs LSODA (with a note) and DOPRI5 by name is a
+    UsageError naming the missing package. Both runs match exp(-2 t)."""
+    monkeypatch.setattr(native, "available", lambda: False)
+    res = simulate(NATIVE, "Decay", tolerance=1e-8)
+    assert res.stats.method == "LSODA"
+    assert any("numba is not installed" in n for n in res.stats.notes), res.stats.notes
+    np.testing.assert_allclose(res["x"], np.exp(-2 * res.time), rtol=1e-6)
+    with pytest.raises(UsageError, match="numba is not installed"):
+        simulate(NATIVE, "Decay", method="DOPRI5")
