@@ -85,12 +85,13 @@ class Model:
         if "compiled" in self._stages:
             return self._stages["compiled"]
         key = self._source_key() if use_cache else None
-        hit = _load_by_source(key) if key else None
+        roots = self.library.paths
+        hit = _load_by_source(key, roots) if key else None
         if hit is None:
             from compiler.codegen import compile_causal
             hit = compile_causal(self.causal())
             if key:
-                _store_source_index(key, self.library.files_used(), hit)
+                _store_source_index(key, self.library.files_used(), roots, hit)
         self._stages["compiled"] = hit
         return hit
 
@@ -157,7 +158,22 @@ def _file_digest(path: str) -> str | None:
         return None
 
 
-def _load_by_source(key: str):
+def _folders_state(roots) -> list:
+    """(folder, mtime) of every folder on the library path: adding, removing or renaming a
+    file changes its folder's mtime, so a new file that shadows a class (a package on
+    PSHEV_PATH, searched first) invalidates the cached result."""
+    out = []
+    for root in roots:
+        for folder, subdirs, _ in os.walk(root):
+            subdirs[:] = sorted(d for d in subdirs if d != "__pycache__")
+            try:
+                out.append([folder, os.stat(folder).st_mtime_ns])
+            except OSError:
+                pass
+    return out
+
+
+def _load_by_source(key: str, roots=()):
     index = _cache_dir() / "index" / f"{key}.json"
     try:
         entry = json.loads(index.read_text())
@@ -166,16 +182,18 @@ def _load_by_source(key: str):
     for path, digest in entry.get("deps", []):
         if _file_digest(path) != digest:
             return None
+    if entry.get("folders") != _folders_state(roots):
+        return None
     from compiler.codegen.cache import load_cached
     return load_cached(entry["compiled"])
 
 
-def _store_source_index(key: str, files, compiled) -> None:
+def _store_source_index(key: str, files, roots, compiled) -> None:
     index = _cache_dir() / "index"
     try:
         index.mkdir(parents=True, exist_ok=True)
         deps = [(str(f), _file_digest(str(f))) for f in files]
-        entry = {"deps": deps, "compiled": compiled.key}
+        entry = {"deps": deps, "folders": _folders_state(roots), "compiled": compiled.key}
         tmp = index / f"{key}.json.tmp{os.getpid()}"
         tmp.write_text(json.dumps(entry))
         tmp.replace(index / f"{key}.json")

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from pshev_dsl import library as library_module
@@ -186,3 +187,29 @@ def test_candidates_for_did_you_mean(tmp_path, lib_root):
                        "end Inertia2;\n"))
     assert lib.candidates("Rot.Components.Inertai") == ["Rot.Components.Inertia",
                                                         "Rot.Components.Inertia2"]
+
+
+def test_a_new_file_that_shadows_a_class_invalidates_the_cached_model(tmp_path, monkeypatch):
+    """The source-level cache: PSHEV_PATH = A:B, the model uses Gains.k from B; a cached
+    compile is reused while nothing changes, and a Gains.pshev added to A (searched first)
+    is seen at once (the folder's listing is part of the cache entry): k = 2 -> 5."""
+    import os
+
+    from pshev_dsl import api
+
+    monkeypatch.setenv("PSHEV_CACHE", str(tmp_path / "cache"))
+    a, b = tmp_path / "A", tmp_path / "B"
+    a.mkdir()
+    write(b, "Gains.pshev", "package Gains\n  constant Real k = 2;\nend Gains;\n")
+    monkeypatch.setenv("PSHEV_PATH", os.pathsep.join([str(a), str(b)]))
+    main = write(tmp_path, "main.pshev", "model Main\n  Real x(start = 1, fixed = true);\n"
+                 "equation\n  der(x) = -Gains.k*x;\nend Main;\n")
+
+    def rate():
+        res = api.load(str(main)).simulate(stop=1.0, interval=0.5, progress=False)
+        return -float(np.log(res["x"][-1]))
+
+    assert rate() == pytest.approx(2, rel=1e-5)
+    assert rate() == pytest.approx(2, rel=1e-5)  # the cached compile
+    write(a, "Gains.pshev", "package Gains\n  constant Real k = 5;\nend Gains;\n")
+    assert rate() == pytest.approx(5, rel=1e-5)
