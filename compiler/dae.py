@@ -110,6 +110,7 @@ class WhenClause:
 
     branches: tuple  # ((condition sympy Boolean, actions), ...)
     span: Optional[Span] = field(default=None, compare=False)
+    algorithm: bool = False  # from an algorithm section: reads of a target are its pre value
 
 
 @dataclass(frozen=True)

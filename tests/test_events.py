@@ -137,3 +137,32 @@ def test_model_without_states_runs_its_clock():
 def test_when_terminal_acts_at_the_stop_time():
     res = simulate("Clock", interval=0.1)
     assert res["atEnd"][-1] == 1 and np.all(res["atEnd"][:-1] == 0)
+
+
+ALGORITHM_SWAP = """
+model AlgorithmSwap "b := a; a := 5 in a when-algorithm: b takes a's value at entry (pre)"
+  discrete Real a(start = 1, fixed = true);
+  discrete Real b(start = 0, fixed = true);
+  discrete Real c(start = 0, fixed = true);
+algorithm
+  when time >= 0.5 then
+    b := a;
+    a := 5;
+    c := a + 1;
+  end when;
+  annotation(experiment(StopTime = 1, Interval = 0.25));
+end AlgorithmSwap;
+"""
+
+
+def test_a_when_algorithm_reads_the_values_at_entry_then_its_own_assignments(tmp_path):
+    """Modelica 11.1.2: statements run in order from the pre values: b = pre(a) = 1, then
+    a = 5 and c = a + 1 = 6 (a statement after an assignment sees it). Before the flattener
+    flagged algorithm when-clauses, b read the new a (5)."""
+    from pshev_dsl import api
+
+    path = tmp_path / "swap.pshev"
+    path.write_text(ALGORITHM_SWAP)
+    res = api.load(str(path)).simulate(progress=False)
+    assert (res["a"][-1], res["b"][-1], res["c"][-1]) == (5.0, 1.0, 6.0)
+    assert (res["a"][0], res["b"][0], res["c"][0]) == (1.0, 0.0, 0.0)

@@ -153,7 +153,7 @@ def canonical_text(causal) -> str:
     for smp in dae.samples:
         out.append(repr((smp.symbol.name, str(smp.start), str(smp.interval))))
     for w in dae.when_clauses:
-        out.append(repr(w.branches))
+        out.append(repr((w.branches, w.algorithm)))
     for d in dae.discrete_equations:
         out.append(repr(d[:2]))
     out.append(repr(dae.experiment))

@@ -395,7 +395,7 @@ class EventCode:
             if not actions:
                 lines.append(f"{inner}pass")
             numbered = [(a, numbering.get((k, b, i))) for i, a in enumerate(actions)]
-            for a, number in _branch_order(numbered, self.real):
+            for a, number in _branch_order(numbered, self.real, clause.algorithm):
                 lines += self.action_lines(a, pr, inner, number)
         return lines
 
@@ -492,19 +492,18 @@ def _unit_targets(u) -> list:
     return [a[1].name for _, actions in u[2].branches for a in actions if a[0] == "assign"]
 
 
-def _branch_order(numbered, syms) -> list:
+def _branch_order(numbered, syms, algorithm: bool = False) -> list:
     """The actions of one when-branch in evaluation order.
 
     Equations (`y = ...; z = y + 1`) are simultaneous: an assignment follows those whose
-    targets it reads. An algorithm (`n := n + 1`) was executed symbolically by the flattener,
-    so its expressions are in the values at entry, which are the pre values (Modelica 11.1.2);
-    a branch that reads its own target can only be an algorithm, and there targets read as
-    pre(target).
+    targets it reads. An algorithm (`n := n + 1`; `b := a; a := 5`) was executed
+    symbolically by the flattener, so its expressions are in the values at entry, which are
+    the pre values (Modelica 11.1.2): there every target read is pre(target).
     """
     assigns = [(a, n) for a, n in numbered if a[0] == "assign"]
     rest = [(a, n) for a, n in numbered if a[0] != "assign"]
     targets = {a[1].name for a, _ in assigns}
-    if any(a[1].name in _names(a[2]) for a, _ in assigns):  # algorithm: entry = pre
+    if algorithm:  # entry = pre
         pre = {syms.symbol(t): syms.symbol(f"pre({t})") for t in targets}
         fix = lambda e: syms(e).xreplace({k: v for k, v in pre.items()})
         return [((a[0], a[1], fix(a[2])), n) for a, n in assigns] + \

@@ -254,7 +254,7 @@ class EquationBuilder:
             actions += [("reinit", k, v) for k, v in ex.reinits]
             actions += [("assert", c, m) for c, m, _ in ex.asserts]
             branches.extend(_branches(self.ev(cond, env), tuple(actions)))
-        self.whens.append(WhenClause(tuple(branches), st.span))
+        self.whens.append(WhenClause(tuple(branches), st.span, algorithm=True))
 
 
 def _branches(c, actions) -> list:
