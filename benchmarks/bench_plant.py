@@ -74,17 +74,30 @@ def simulate(m, stop, method):
     return res.stats, wall, first.stats.wall.get("native load", 0.0)
 
 
+# peak resident memory of this process image (VmHWM: ru_maxrss would count the forking parent)
+RSS = ("print([int(l.split()[1]) / 1024 for l in open('/proc/self/status') "
+       "if l.startswith('VmHWM')][0])")
+
+
 def fresh_run(target, model, stop, method, cache_dir):
-    """Seconds for `pshev simulate`'s work in a fresh process with warm caches: imports,
-    cache hits (compiled model, native functions), simulation."""
+    """(seconds, peak resident MB) of `pshev simulate`'s work in a fresh process with warm
+    caches: imports, cache hits (compiled model, native functions), simulation."""
     code = ("import time; t=time.perf_counter(); from pshev_dsl import api; "
             f"api.load({target!r}, model={model!r}).simulate(start=0.0, stop={stop}, "
             f"interval=1e-3, tolerance=1e-6, method={method!r}, progress=False); "
-            "print(time.perf_counter()-t)")
+            f"print(time.perf_counter()-t); {RSS}")
     env = dict(os.environ, PSHEV_CACHE=cache_dir)
-    return min(float(subprocess.run([sys.executable, "-c", code], env=env, check=True,
-                                    capture_output=True, text=True).stdout.split()[-1])
-               for _ in range(2))
+    runs = [subprocess.run([sys.executable, "-c", code], env=env, check=True,
+                           capture_output=True, text=True).stdout.split()[-2:]
+            for _ in range(2)]
+    return min(float(r[0]) for r in runs), max(float(r[1]) for r in runs)
+
+
+def floor_rss(modules: str) -> float:
+    """Peak resident MB of a process that only imports `modules` (the reference floor)."""
+    out = subprocess.run([sys.executable, "-c", f"import {modules}; {RSS}"], check=True,
+                         capture_output=True, text=True).stdout.split()
+    return float(out[-1])
 
 
 def main():
@@ -117,14 +130,17 @@ def main():
             sims.append((name, stop, st, wall, native, fresh))
     print("\nsimulation, rtol 1e-6, output every 1 ms (wall: a warm run in this process; "
           "compile: the first run's native compilation; fresh: a new process with warm "
-          "caches, imports included):")
+          "caches, imports included, and its peak resident memory):")
     print(f"{'case':<12}{'sim s':>7}{'wall s':>9}{'x real':>8}{'steps':>9}{'rhs':>9}"
-          f"{'jac':>7}{'events':>8}{'compile':>9}{'fresh':>8}  method")
-    for name, stop, st, wall, native, fresh in sims:
+          f"{'jac':>7}{'events':>8}{'compile':>9}{'fresh':>8}{'RSS MB':>8}  method")
+    for name, stop, st, wall, native, (fresh, rss) in sims:
         events = st.state_events + st.time_events
         print(f"{name:<12}{stop:7.1f}{wall:9.3f}{stop / wall:8.1f}{st.steps:9d}"
-              f"{st.rhs_calls:9d}{st.jac_calls:7d}{events:8d}{native:9.2f}{fresh:8.2f}  "
-              f"{st.method}")
+              f"{st.rhs_calls:9d}{st.jac_calls:7d}{events:8d}{native:9.2f}{fresh:8.2f}"
+              f"{rss:8.0f}  {st.method}")
+    print(f"reference floor, a process importing only numpy and scipy.integrate: "
+          f"{floor_rss('numpy, scipy.integrate'):.0f} MB; numpy and numba: "
+          f"{floor_rss('numpy, numba'):.0f} MB")
 
 
 if __name__ == "__main__":
