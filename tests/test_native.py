@@ -385,3 +385,18 @@ def test_without_numba_auto_runs_lsoda_and_dopri5_says_why(monkeypatch):
     np.testing.assert_allclose(res["x"], np.exp(-2 * res.time), rtol=1e-6)
     with pytest.raises(UsageError, match="numba is not installed"):
         simulate(NATIVE, "Decay", method="DOPRI5")
+
+
+def test_a_numba_failure_falls_back_to_lsoda_with_a_note(monkeypatch):
+    """Should numba fail to compile generated code (a bug of ours), auto still runs (LSODA)
+    and the note names the failure; DOPRI5 by name is a UsageError saying so."""
+    def fail(compiled):
+        raise RuntimeError("Failed in nopython mode pipeline\nmore lines")
+
+    monkeypatch.setattr(native, "model_functions", fail)
+    res = simulate(NATIVE, "Decay", tolerance=1e-8)
+    assert res.stats.method == "LSODA"
+    assert any("numba could not compile" in n and "nopython" in n for n in res.stats.notes)
+    np.testing.assert_allclose(res["x"], np.exp(-2 * res.time), rtol=1e-6)
+    with pytest.raises(UsageError, match="numba could not compile"):
+        simulate(NATIVE, "Decay", method="DOPRI5")

@@ -123,7 +123,13 @@ def native_functions(compiled, opts, notes):
     from compiler.runtime import native
 
     problem = native_problem(compiled, method)
-    fns = None if problem else native.model_functions(compiled)
+    fns = None
+    if not problem:
+        try:
+            fns = native.model_functions(compiled)
+        except Exception as e:  # numba could not compile the generated code: our bug
+            problem = (f"numba could not compile its native code ({type(e).__name__}: "
+                       f"{str(e).splitlines()[0] if str(e) else ''}); please report it")
     if fns is None and method == NATIVE:
         raise UsageError(f"the method {NATIVE} runs compiled code, but {problem}; "
                          f"choose another method (such as {FALLBACK_METHOD})")
