@@ -52,7 +52,7 @@ class Run:
     spec: RunSpec
     result: object  # compiler.runtime.Result
     metrics: RunMetrics
-    wall: float  # s
+    wall: float  # s, without the one-time native compilation (extra['native compilation'])
     simulated: float  # s
     extra: dict = field(default_factory=dict)
 
@@ -77,9 +77,11 @@ def run_one(compiled, spec: RunSpec, start=None, stop=None, t_from: float = C.T_
     t0 = _time.perf_counter()
     res = simulate(compiled, start=start, stop=stop, interval=INTERVAL, tolerance=TOLERANCE,
                    method=method, params=params, progress=False)
-    wall = _time.perf_counter() - t0
+    compile_wall = res.stats.wall.get("native load", 0.0)  # the first run of the model only
+    wall = _time.perf_counter() - t0 - compile_wall
     m = run_metrics(res.time, res["plant.jerk"], res["plant.acc"], t_from, arms_window)
-    return Run(spec, res, m, wall, float(res.time[-1] - res.time[0]))
+    return Run(spec, res, m, wall, float(res.time[-1] - res.time[0]),
+               extra={"native compilation": compile_wall})
 
 
 def run_all(compiled, specs, progress=None, **options) -> list[Run]:

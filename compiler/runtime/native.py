@@ -115,4 +115,6 @@ def model_functions(compiled):
                            len(compiled.relation_names))
     key = hashlib.sha256(source.encode()).hexdigest()[:20]
     mod = load_module(source, key, directory())
+    from compiler.runtime import dopri5  # noqa: F401  (its loop: compiled once, then cached)
+
     return mod.rhs, mod.crossings

@@ -152,7 +152,10 @@ def _speed_line(runs, C, study):
         wall = sum(r.wall for r in sel)
         parts.append(f"{case}: {len(sel)} run(s) of {sel[0].simulated:.2f} s in {wall:.1f} s "
                      f"({study.realtime_factor(sel):.2f}x real time)")
-    return "speed: " + "; ".join(parts)
+    native = sum(r.extra.get("native compilation", 0.0) for r in runs)
+    once = f" (and {native:.1f} s to compile the native code, once: cached)" if native > 0.05 \
+        else ""
+    return "speed: " + "; ".join(parts) + once
 
 
 def _figures(runs, out):
