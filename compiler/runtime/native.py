@@ -115,6 +115,8 @@ def model_functions(compiled):
                            len(compiled.relation_names))
     key = hashlib.sha256(source.encode()).hexdigest()[:20]
     mod = load_module(source, key, directory())
-    from compiler.runtime import dopri5  # noqa: F401  (its loop: compiled once, then cached)
+    from compiler.runtime import dopri5  # its loop: compiled once, then cached
 
+    for fn in (mod.rhs, mod.crossings):  # numba internals the loop relies on: fail here
+        dopri5.function_addresses(fn)
     return mod.rhs, mod.crossings
