@@ -6,7 +6,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from compiler.runtime import native
-from compiler.runtime.dopri5 import WORK_ROWS, dense_eval, integrate
+from compiler.runtime.dopri5 import WORK_ROWS, dense_eval, integrate, locate
 
 pytestmark = pytest.mark.skipif(not native.available(), reason="numba not installed")
 
@@ -130,6 +130,11 @@ def test_relation_change_stops_without_recording_and_dense_output_locates_it(mod
     assert np.all(np.isnan(out[j:]))
     recorded = 10.0 - 4.905 * times[:j] ** 2
     assert np.max(np.abs(out[:j, 0] - recorded)) < 1e-8
+    # the compiled search (Illinois, as events.py) finds the same root, to 1e-12 relative
+    g, y = np.zeros(1), np.zeros(2)
+    root = locate(mod.crossings, work, t_old, t_new - t_old, np.array([2.0]), g, y, 0, 0, 0,
+                  t_old, t_new)
+    assert abs(root - hi) < 1e-11 and root > hi - 1e-11
 
 
 def test_max_steps_then_continuing_reaches_the_same_state(mod):

@@ -436,6 +436,80 @@ def integrate_addresses(rhs_c, rhs_jit, crossings_c, crossings_jit, t, x, t_boun
             return _dp_finish(status, t, h, t_old, j, accepted, rejected, iasti, info)
 
 
+def _locate_signature():
+    """float64(crossings_c, crossings_jit, work, t_old, h, k, g, y, index, frozen, op, a, b):
+    g (one entry per relation) and y (one per state) are scratch."""
+    f8, i8, c1 = types.float64, types.int64, types.float64[::1]
+    return f8(i8, i8, f8[:, ::1], f8, f8, c1, c1, c1, i8, i8, i8, f8, f8)
+
+
+@njit(cache=True)
+def _dp_truth(v, op):
+    if op == 0:
+        return v < 0.0
+    if op == 1:
+        return v <= 0.0
+    if op == 2:
+        return v > 0.0
+    return v >= 0.0
+
+
+@njit(cache=True)
+def _dp_dense_at(work, t_old, h, t, y):
+    """y := the last step's dense output at t."""
+    theta = (t - t_old) / h
+    theta1 = 1.0 - theta
+    for i in range(y.shape[0]):
+        y[i] = work[0, i] + theta * (work[1, i] + theta1 * (
+            work[2, i] + theta * (work[3, i] + theta1 * work[4, i])))
+
+
+@njit(_locate_signature(), cache=True)
+def locate_addresses(crossings_c, crossings_jit, work, t_old, h, k, g, y, index, frozen, op,
+                     a, b):
+    """Earliest time in (a, b] at which relation `index` (g op 0) leaves its frozen truth,
+    on the last step's dense output: Illinois false position down to 1e-12 relative, as
+    compiler.runtime.events.Events._locate_one does in Python. NaN if crossings failed."""
+    crossings = _dp_function(crossings_c, crossings_jit)
+    values = np.empty(2)
+    for end in range(2):
+        _dp_dense_at(work, t_old, h, a if end == 0 else b, y)
+        if crossings(a if end == 0 else b, y, k, g) != 0:
+            return math.nan
+        values[end] = g[index]
+    ga, gb = values[0], values[1]
+    side = 0
+    tol = 1e-12 * max(1.0, abs(b))
+    for _ in range(200):
+        if b - a <= tol:
+            break
+        m = b - gb * (b - a) / (gb - ga) if gb != ga else 0.5 * (a + b)
+        if not (a < m < b):
+            m = 0.5 * (a + b)
+        _dp_dense_at(work, t_old, h, m, y)
+        if crossings(m, y, k, g) != 0:
+            return math.nan
+        gm = g[index]
+        if _dp_truth(gm, op) == (frozen != 0):
+            a, ga = m, gm
+            if side == -1:
+                gb *= 0.5  # Illinois: keep the stale end from stalling the iteration
+            side = -1
+        else:
+            b, gb = m, gm
+            if side == 1:
+                ga *= 0.5
+            side = 1
+    return b
+
+
+def locate(crossings, work, t_old, h, k, g, y, index, frozen, op, a, b) -> float:
+    """locate_addresses with the model's crossings function itself."""
+    c_addr, jit_addr = function_addresses(crossings)
+    return locate_addresses(c_addr, jit_addr, work, t_old, h, k, g, y, int(index),
+                            int(frozen), int(op), float(a), float(b))
+
+
 _ADDRESSES: dict = {}  # id(model function) -> (function, cfunc wrapper address, jit address)
 
 

@@ -136,6 +136,11 @@ class Events:
         return best
 
     def _locate_one(self, dense, a, b, k, frozen) -> float:
+        native = getattr(dense, "locate", None)  # the native solver's compiled search
+        if native is not None:
+            t = native(a, b, k, frozen)
+            if t == t:  # NaN: the crossing function failed; Python says where and why
+                return t
         crossings, test = self.fns["crossings"], self.tests[k]
         g = lambda t: crossings(t, dense(t))[k]
         ga, gb = g(a), g(b)

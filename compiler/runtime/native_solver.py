@@ -97,11 +97,18 @@ class NativeSolver:
                                f"derivative is not finite (NaN or inf) near time {t:.10g}")
 
     def dense_output(self):
-        """The last step's interpolant: t -> state (n,), or array (m,) -> (n, m)."""
+        """The last step's interpolant: t -> state (n,), or array (m,) -> (n, m); with
+        `.locate(a, b, relation, frozen)`, the crossing search on it in compiled code."""
+        from compiler.runtime import dopri5
+
         work, t_old, h = self.work.copy(), self.t_old, self.t - self.t_old
+        y, k, g, ops = np.empty(work.shape[1]), self.k, self.g, self.ops
 
         def at(t):
             ts = np.atleast_1d(np.asarray(t, dtype=float))
             states = self.dense(work, t_old, h, ts)
             return states[0] if np.ndim(t) == 0 else states.T
+
+        at.locate = lambda a, b, i, frozen: dopri5.locate(
+            self.crossings, work, t_old, h, k, g, y, i, frozen, ops[i], a, b)
         return at
