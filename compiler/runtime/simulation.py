@@ -18,10 +18,11 @@ The explicit methods step at most the output interval: a relation that changes t
 one step (a bouncing ball's height going up and down again) would otherwise go unseen.
 
 Method choice (`method=None`, or 'auto'): DOPRI5 when numba is installed and the model has a
-native form of at most NATIVE_AUTO_MAX_LINES lines (numba's compile time grows faster than the
-code: a 400-inertia chain would take ~40 s), else LSODA; the statistics say why. DOPRI5 is the Dormand-Prince 5(4) pair (RK45's method) compiled with
-the model's functions (native.py, dopri5.py): whole segments run in machine code, and only
-events, samples and output buffers come back to Python. It detects stiffness (Hairer's test)
+native form of at most NATIVE_AUTO_MAX_LINES lines (numba's compile time grows faster than
+the code: a 400-inertia chain would take ~40 s), else LSODA; the statistics say why. DOPRI5
+is the Dormand-Prince 5(4) pair (RK45's method) compiled with the model's functions
+(native.py, dopri5.py): whole segments run in machine code, and only events, samples and
+output buffers come back to Python. It detects stiffness (Hairer's test)
 and says so in the statistics; LSODA then is the better choice: it switches between
 non-stiff Adams and stiff BDF on its own and uses the generated Jacobian in its stiff
 phases. Explicit methods (DOPRI5, RK45, RK23, DOP853) never use a Jacobian; BDF, Radau and
@@ -245,7 +246,10 @@ def record(outputs, times, states, values, k: int) -> None:
 
 
 class Integration:
-    """Steps scipy OdeSolvers from event to event and records at the output points."""
+    """Steps scipy OdeSolvers (or the native solver) from event to event and records at the
+    output points."""
+
+    crossing_eps = 0.0  # |g| below which a relation has not crossed (see hybrid.py)
 
     def __init__(self, compiled, events: Events, opts, stats: Stats, progress):
         self.c = compiled
@@ -363,10 +367,15 @@ class Integration:
                 if hit is not None:
                     return (k, *hit, True)
             elif status == STIFF:
-                self.stats.notes.append(f"DOPRI5 detected stiffness at time {solver.t:.6g}: "
-                                        f"{FALLBACK_METHOD} may be faster")
-                solver.stiff_check = 0
+                self.note_stiffness(solver)
         return k, solver.t, np.array(solver.y, dtype=float), False
+
+    def note_stiffness(self, solver) -> None:
+        """Once per run (the check goes off for the rest of the solver's life)."""
+        solver.stiff_check = 0
+        if not any("stiffness" in n for n in self.stats.notes):
+            self.stats.notes.append(f"DOPRI5 detected stiffness at time {solver.t:.6g}: "
+                                    f"{FALLBACK_METHOD} may be faster")
 
     def step_part(self, solver, a, times, values, k):
         """Events and output points of the solver's last step from time `a` on:
@@ -398,7 +407,7 @@ class Integration:
         tol = self.opts["tolerance"]
         return NativeSolver(self.opts["native"], self.events, t0, x0, t_bound, tol,
                             tol * np.asarray(self.c.state_nominals), first_step,
-                            stiff_check=True, eps=getattr(self, "crossing_eps", 0.0),
+                            stiff_check=True, eps=self.crossing_eps,
                             max_step=max_step(self.opts))
 
     def solver(self, t0, x0, t_bound, first_step=None):
