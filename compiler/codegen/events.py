@@ -128,6 +128,7 @@ class EventCode:
         self.slot = {n: i for i, n in enumerate(knowns) if i >= n_params}
         self.knowns, self.n_params, self.bound = knowns, n_params, bound
         self.states = {s: i for i, s in enumerate(self.prog.states)}
+        self._hybrid_dependent = None
 
     # layout ------------------------------------------------------------------------------
     def layout(self) -> EventLayout:
@@ -312,9 +313,9 @@ class EventCode:
         lines = [f"{ind}def discrete(t, x, d, fire):"] + self.continuous(exprs, body, fresh)
         lines += [f"{body}n = list(d)", f"{body}r = []", f"{body}m = []"]
         numbering = self.action_numbers()
-        emitter, emitted = self.discrete_emitter(pr), {}
+        emitter, emitted, assigned = self.discrete_emitter(pr), {}, {}
         for position, u in enumerate(units):
-            lines += self.fresh_steps(u, position, fresh, emitter, emitted, body)
+            lines += self.fresh_steps(u, position, fresh, emitter, (emitted, assigned), body)
             if u[0] == "equation":
                 _, name, expr = u
                 lines.append(f"{body}n[{self.slot[name]}] = {_value(pr(self.real(expr)))}"
@@ -322,14 +323,16 @@ class EventCode:
             else:
                 lines += self.when_lines(u[1], u[2], pr, body, numbering)
             for target in _unit_targets(u):
-                self.assigned_at[target] = position
+                assigned[target] = position
         return lines + [f"{body}return n, r, m"]
 
     def hybrid_dependent(self) -> dict:
         """Each value the blocks (or bind) compute that depends on hybrid knowns: the hybrid
-        knowns it depends on."""
-        deps = self.known_dependencies()
-        return {name: d & self.slot.keys() for name, d in deps.items() if d & self.slot.keys()}
+        knowns it depends on (computed once)."""
+        if self._hybrid_dependent is None:
+            deps, hybrid = self.known_dependencies(), self.slot.keys()
+            self._hybrid_dependent = {name: d & hybrid for name, d in deps.items() if d & hybrid}
+        return self._hybrid_dependent
 
     def continuous_reads(self, u) -> set:
         """The computed continuous values a unit reads."""
@@ -351,14 +354,15 @@ class EventCode:
 
         em = Fresh(self.prog, self.em.syms, self.em.fresh)
         em.names, em.pr = self.em.names, pr
-        self.assigned_at = {}
         return em
 
-    def fresh_steps(self, u, position, fresh, emitter, emitted, body) -> list:
+    def fresh_steps(self, u, position, fresh, emitter, history, body) -> list:
         """Lines (re)computing the hybrid-dependent values unit u reads: those not computed
-        yet, or computed before a unit assigned something they depend on."""
+        yet, or computed before a unit assigned something they depend on. `history`:
+        (value -> position it was last computed at, target -> position of its unit)."""
         from compiler.codegen.lower import defines, needed
 
+        emitted, assigned = history
         want = {n for n in self.continuous_reads(u) if n in fresh}
         if not want:
             return []
@@ -370,7 +374,7 @@ class EventCode:
                 continue
             since = min(emitted.get(n, -1) for n in names)
             deps = set().union(*(fresh.get(n, set()) for n in names))
-            if since < 0 or any(since <= self.assigned_at.get(k, -2) < position for k in deps):
+            if since < 0 or any(since <= assigned.get(k, -2) < position for k in deps):
                 stale.append(item)
         for item in stale:
             for n in defines(item):
