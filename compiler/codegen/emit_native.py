@@ -19,7 +19,7 @@ from __future__ import annotations
 import re
 
 from compiler.codegen.emit import Emitter
-from compiler.codegen.lower import LinearSolve, NewtonSolve, needed
+from compiler.codegen.lower import LinearSolve, NewtonSolve, names_in, needed
 from compiler.codegen.printer import Unsupported
 
 # Names the native module binds at its top (compiler/runtime/native.py HEADER) or numba knows.
@@ -85,7 +85,6 @@ def _crossings_body(gen, nem) -> list[str]:
     if not gen.rels:
         return ["    return 0"]
     names = set()
-    from compiler.codegen.lower import names_in
     for _, _, g, _, _ in gen.rels:
         names |= names_in(g)
     lines = _states(gen, nem) + nem.items(needed(gen.prog.steps, names), "    ")
