@@ -374,8 +374,9 @@ class Integration:
         """Once per run (the check goes off for the rest of the solver's life)."""
         solver.stiff_check = 0
         if not any("stiffness" in n for n in self.stats.notes):
-            self.stats.notes.append(f"DOPRI5 detected stiffness at time {solver.t:.6g}: "
-                                    f"{FALLBACK_METHOD} may be faster")
+            self.stats.notes.append(f"DOPRI5 detected stiffness at time {solver.t:.6g} (its "
+                                    "step was limited by stability, not accuracy); if the "
+                                    f"run is slow, try {FALLBACK_METHOD}")
 
     def step_part(self, solver, a, times, values, k):
         """Events and output points of the solver's last step from time `a` on:
