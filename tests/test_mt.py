@@ -103,3 +103,17 @@ def test_stages_happen_in_order_and_the_engine_starts(nominal):
     for run in nominal.values():  # steady EV drive until the request
         before = run.result.time < C.T_MT
         assert np.max(np.abs(run.result["plant.jerk"][before])) < 0.05
+
+
+def test_the_native_default_gives_the_jerk_of_scipys_dop853(compiled, nominal):
+    """The study runs on the default method (native DOPRI5); scipy's DOP853, an independent
+    integrator (8th order, Python-level stepping), gives the same TCRL-ADFC run: |jerk| max
+    within 1e-3 relative (measured: 5e-8) and the jerk trajectory within 1e-3 of its range
+    (measured: 1e-5)."""
+    ours = nominal["TCRL-ADFC"]
+    assert ours.result.stats.method == "DOPRI5"
+    other = study.run_one(compiled, ours.spec, method="DOP853")
+    assert ours.metrics.jerk_max == pytest.approx(other.metrics.jerk_max, rel=1e-3)
+    a, b = ours.result["plant.jerk"], other.result["plant.jerk"]
+    np.testing.assert_array_equal(ours.result.time, other.result.time)
+    assert np.max(np.abs(a - b)) <= 1e-3 * np.ptp(b)
