@@ -477,18 +477,11 @@ class HybridIntegration(Integration):
     def advance(self, solver, times, values, k: int, inside=None):
         """As Integration.advance; `inside`: the time of an event within the solver's last
         step, after which that step's remainder is checked and recorded before stepping on."""
-        if self.opts.get("native"):
-            return self.advance_native(solver, times, values, k)
-        if inside is not None:
+        if inside is not None:  # never with the native solver (it restarts at the event)
             k, hit = self.step_part(solver, inside, times, values, k)
             if hit is not None:
                 return (k, *hit, True)
-        while solver.status == "running":
-            self.one_step(solver)
-            k, hit = self.step_part(solver, solver.t_old, times, values, k)
-            if hit is not None:
-                return (k, *hit, True)
-        return k, solver.t, np.array(solver.y, dtype=float), False
+        return super().advance(solver, times, values, k)
 
     def snapshot(self, t, x):
         return self.events.fns["outputs"](t, x) if self.events.record_events else None
