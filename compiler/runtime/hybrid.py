@@ -584,11 +584,9 @@ class HybridIntegration(Integration):
             self._jac_cache = cache = ((method, key), super().jacobian(method, t0, x0))
         return cache[1]
 
-    def solver(self, t0, x0, t_bound, first_step=None):
-        """As Integration.solver, with the options prepared once (a scalar absolute
+    def scipy_solver(self, t0, x0, t_bound, first_step=None):
+        """As Integration.scipy_solver, with the options prepared once (a scalar absolute
         tolerance when all states share their nominal value: scipy checks it faster)."""
-        if self.opts.get("native"):
-            return self.native_solver(t0, x0, t_bound, first_step)
         import scipy.integrate
 
         method, tol = self.opts["method"], self.opts["tolerance"]

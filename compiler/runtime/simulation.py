@@ -412,8 +412,12 @@ class Integration:
                             max_step=max_step(self.opts))
 
     def solver(self, t0, x0, t_bound, first_step=None):
+        """The native solver, or one of scipy's OdeSolvers."""
         if self.opts.get("native"):
             return self.native_solver(t0, x0, t_bound, first_step)
+        return self.scipy_solver(t0, x0, t_bound, first_step)
+
+    def scipy_solver(self, t0, x0, t_bound, first_step=None):
         import scipy.integrate
 
         method = self.opts["method"]
