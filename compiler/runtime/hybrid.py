@@ -77,11 +77,7 @@ class Hybrid(Events):
         self.rebind()
         self.cond_pre = [False] * sum(L.when_branches)
         self.cond = list(self.cond_pre)
-        self.clocks = [(float(a), float(b)) for a, b in self.bound_fns["samples"]()]
-        for start, interval in self.clocks:
-            if not interval > 0:
-                raise SimulationError(f"sample({start:g}, {interval:g}): the interval must be "
-                                      "positive")
+        self.clocks, self.clock_slots = self.sample_clocks(L)
         self.clock_k = [0] * len(self.clocks)
         self.terminated = None  # (time, message) after terminate()
         self.event_rows: list = []  # (t, before, after) when event points are recorded
@@ -374,6 +370,22 @@ class Hybrid(Events):
             d[s] = 1.0
 
     # clocks ------------------------------------------------------------------------------
+    def sample_clocks(self, layout):
+        """(distinct (start, interval) clocks, the sample slots each one sets): the sampled
+        blocks of a controller share one clock instead of ticking one each."""
+        clocks, slots, index = [], [], {}
+        for (a, b), slot in zip(self.bound_fns["samples"](), layout.sample_slots):
+            start, interval = float(a), float(b)
+            if not interval > 0:
+                raise SimulationError(f"sample({start:g}, {interval:g}): the interval must be "
+                                      "positive")
+            if (start, interval) not in index:
+                index[(start, interval)] = len(clocks)
+                clocks.append((start, interval))
+                slots.append([])
+            slots[index[(start, interval)]].append(slot)
+        return clocks, slots
+
     def clock_time(self, i: int) -> float:
         start, interval = self.clocks[i]
         return start + self.clock_k[i] * interval
@@ -392,7 +404,8 @@ class Hybrid(Events):
                 self.clock_k[i] = max(0, math.ceil((t - start) / interval - 1e-9))
             if abs(self.clock_time(i) - t) <= 1e-12 * max(1.0, abs(t)):
                 due.append(i)
-                self.knowns[self.layout.sample_slots[i]] = 1.0
+                for s in self.clock_slots[i]:
+                    self.knowns[s] = 1.0
         return due
 
     def clocks_done(self, t, x, due) -> None:
@@ -400,7 +413,8 @@ class Hybrid(Events):
         if not due:
             return
         for i in due:
-            self.knowns[self.layout.sample_slots[i]] = 0.0
+            for s in self.clock_slots[i]:
+                self.knowns[s] = 0.0
             self.clock_k[i] += 1
         d = self.knowns
         for p, v in self.layout.pre_pairs:
