@@ -153,8 +153,8 @@ def _speed_line(runs, C, study):
         parts.append(f"{case}: {len(sel)} run(s) of {sel[0].simulated:.2f} s in {wall:.1f} s "
                      f"({study.realtime_factor(sel):.2f}x real time)")
     native = sum(r.extra.get("native compilation", 0.0) for r in runs)
-    once = f" (and {native:.1f} s to compile the native code, once: cached)" if native > 0.05 \
-        else ""
+    once = (f" (plus {native:.1f} s to make the native code ready: compiled at the model's "
+            "first run, loaded from the cache after)") if native > 0.05 else ""
     return "speed: " + "; ".join(parts) + once
 
 
