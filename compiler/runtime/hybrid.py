@@ -13,7 +13,10 @@ Event iteration (Modelica spec 8.6), at an event at time t with states x:
    evaluate the discrete equations and the firing branches in dependency order;
    while something changed, rebind the continuous functions (a mixed system such as the
    friction elements' `locked` selects the equations that close the linear system) and
-   repeat with pre held: this is the fixed point of the mixed system;
+   repeat with pre held: this is the fixed point of the mixed system. When the discrete
+   code sorts without a cycle, a pass after which no relation and no when-condition
+   changed is the fixed point already (`quiet`: the pass computed what it reads of the
+   continuous part from its own new values), and the repeat is skipped;
 3. when consistent: apply reinit requests, then pre := values; when nothing moved, done;
    else go to 2. Past MAX_ITERATIONS an error names the variables that kept changing.
 Initialization runs step 2 with initial() true and pre at the start values, interleaved
@@ -175,6 +178,8 @@ class Hybrid(Events):
             if not changes or (self.acyclic and self.sensitive.isdisjoint(
                     s for s in changes if s not in self.relation_set)):
                 return r, m, it + 1  # (a pass in sorted order feeds nothing back: done)
+            if self.acyclic and not self.initializing and self.quiet(t, x, time_event):
+                return r, m, it + 1
             self.track(changes)
             state = self._hybrid_of(d)
             if state in seen:  # the fixed-point iteration cycles: search the configurations
@@ -183,6 +188,16 @@ class Hybrid(Events):
                 return r, m, it + 1
             seen[state] = len(seen)
         self.chattering(t)
+
+    def quiet(self, t, x, time_event: bool) -> bool:
+        """After a pass of an acyclic event iteration: neither a relation nor a
+        when-condition changed, so another pass would compute the same values (the pass
+        computed what the discrete code reads of the continuous part from its new values)."""
+        if self.slots:
+            values = self.evaluate(t, x, time_event)
+            if any((self.knowns[s] != 0.0) != v for s, v in zip(self.slots, values)):
+                return False
+        return self.bound_fns["conditions"](t, x, self.knowns) == self.cond
 
     def dependents(self, slots) -> set:
         """The slots, and the discrete variables whose equations read them (transitively)."""
