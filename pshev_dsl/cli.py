@@ -38,7 +38,7 @@ def _simulate_options(p):
                    help="override a parameter (repeatable)")
     p.add_argument("--out", help="write the result as CSV to this file")
     p.add_argument("--vars", nargs="+", metavar="PATTERN", help="glob patterns of variables")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--quiet", action="store_true", help="no progress bar and no notes")
     p.add_argument("--stats", action="store_true", help="print solver statistics")
     p.add_argument("--event-points", action="store_true",
                    help="also record each event instant (a row before and a row after it)")
@@ -138,6 +138,9 @@ def cmd_simulate(args) -> int:
         print(f"compile: {t_compile:.3f} s ({compiled.name})", file=sys.stderr)
         for line in res.stats.lines():
             print(line, file=sys.stderr)
+    elif not args.quiet:  # what the runtime chose or noticed (a fallback, stiffness)
+        for note in res.stats.notes:
+            print(f"note: {note}", file=sys.stderr)
     return 0
 
 

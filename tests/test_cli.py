@@ -125,3 +125,22 @@ def test_event_points_option_records_both_sides_of_an_event(tmp_path):
     assert len(at) >= 2 and len(at) % 2 == 0
     assert at[0][1] == pytest.approx(-9.81 * t_hit, rel=1e-6)  # before the reinit
     assert all(r[1] == pytest.approx(0.5 * 9.81 * t_hit, rel=1e-6) for r in at[1:])
+
+
+def test_simulate_says_why_auto_did_not_run_natively(tmp_path, capsys, monkeypatch):
+    """A fallback is not silent: without numba, `pshev simulate` runs LSODA and prints a
+    note naming why (without --quiet); the numbers stay right (x = exp(-3 t))."""
+    from compiler.runtime import native
+
+    monkeypatch.setattr(native, "available", lambda: False)
+    model = tmp_path / "two.pshev"
+    model.write_text(TWO_MODELS)
+    out = tmp_path / "a.csv"
+    assert main(["simulate", str(model), "--model", "A", "--stop", "1", "--interval", "0.5",
+                 "--tolerance", "1e-10", "--param", "k=3", "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "note: method auto chose LSODA: numba is not installed" in err, err
+    header, rows = read(out)
+    col = header.index("x")
+    for row in rows:
+        assert row[col] == pytest.approx(math.exp(-3 * row[0]), rel=1e-7)
