@@ -4,8 +4,9 @@
 (t, y, t_old, t_bound, status, step_size, nfev, njev, nlu, dense_output()), but instead of
 step() it has run(): the compiled Dormand-Prince 5(4) loop of dopri5.py integrates until
 the segment end, a relation change, a failure or a step budget, and fills the output points
-it passes. A relation change comes back with the last step's dense output, on which the
-Python side locates the event exactly as for scipy's solvers (events.py).
+it passes. A relation change comes back with the last step's dense output, on which
+events.py locates the event as for scipy's solvers (the search itself runs compiled:
+dense_output().locate, dopri5.locate).
 """
 from __future__ import annotations
 
@@ -36,8 +37,7 @@ class NativeSolver:
         self.g = np.zeros(max(1, len(self.c.relation_names)))
         self.ops = np.array([OPS[op] for op in self.c.relation_ops] or [0], dtype=np.int64)
         self.watch = np.array(getattr(events, "state_relations", []), dtype=np.int64)
-        self.watch_all = self.c.relation_slots
-        self.frozen = np.zeros(max(1, len(self.watch_all)), dtype=np.int64)
+        self.frozen = np.zeros(max(1, len(self.c.relation_slots)), dtype=np.int64)
         self.eps, self.stiff_check = float(eps), int(bool(stiff_check))
         self.nfev = self.njev = self.nlu = self.steps = self.rejected = 0
         self.h = float(first_step or 0.0)
@@ -61,7 +61,7 @@ class NativeSolver:
             self._fns = fns
             self.k = np.array(fns["native_knowns"](), dtype=float)
         # relation values can change without a rebind (read by when-conditions only)
-        self.frozen[:len(self.watch_all)] = self.events.values()
+        self.frozen[:len(self.c.relation_slots)] = self.events.values()
 
     def run(self, times, j: int, out) -> int:
         """Integrate on from self.t; fill out[j:...] at the output times passed. Returns the
