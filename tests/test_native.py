@@ -400,3 +400,16 @@ def test_a_numba_failure_falls_back_to_lsoda_with_a_note(monkeypatch):
     np.testing.assert_allclose(res["x"], np.exp(-2 * res.time), rtol=1e-6)
     with pytest.raises(UsageError, match="numba could not compile"):
         simulate(NATIVE, "Decay", method="DOPRI5")
+
+
+def test_an_unwritable_cache_falls_back_with_a_note_naming_the_folder(monkeypatch, tmp_path):
+    """The native module lives in the cache directory; when it cannot be written, auto runs
+    LSODA and the note says where and what to do (the result still matches exp(-2 t))."""
+    def unwritable(compiled):
+        raise PermissionError(13, "Permission denied", str(tmp_path / "native"))
+
+    monkeypatch.setattr(native, "model_functions", unwritable)
+    res = simulate(NATIVE, "Decay", tolerance=1e-8)
+    assert res.stats.method == "LSODA"
+    assert any("cannot be written" in n and "PSHEV_CACHE" in n for n in res.stats.notes)
+    np.testing.assert_allclose(res["x"], np.exp(-2 * res.time), rtol=1e-6)

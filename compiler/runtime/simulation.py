@@ -128,6 +128,9 @@ def native_functions(compiled, opts, notes):
     if not problem:
         try:
             fns = native.model_functions(compiled)
+        except OSError as e:  # the cache directory is not writable
+            problem = (f"its native code cannot be written to {native.directory()} ({e}); "
+                       "set PSHEV_CACHE to a writable folder")
         except Exception as e:  # numba could not compile the generated code: our bug
             problem = (f"numba could not compile its native code ({type(e).__name__}: "
                        f"{str(e).splitlines()[0] if str(e) else ''}); please report it")
