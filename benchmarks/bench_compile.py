@@ -25,31 +25,7 @@ from scipy.integrate import solve_ivp
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-CHAIN = """model Chain{n}
-  parameter Integer n = {n};
-  parameter Real J = 0.01;
-  parameter Real c = 1000;
-  parameter Real d = 0.05;
-  Rotational.Components.Fixed fixed;
-  Rotational.Components.Spring spring[n](each c = c);
-  Rotational.Components.Damper damper[n](each d = d);
-  Rotational.Components.Inertia inertia[n](each J = J, each phi(start = 0, fixed = true),
-    each w(start = 0, fixed = true));
-  Rotational.Sources.ConstantTorque torque(tau_constant = 1);
-equation
-  connect(fixed.flange, spring[1].flange_a);
-  connect(fixed.flange, damper[1].flange_a);
-  for i in 1:n loop
-    connect(spring[i].flange_b, inertia[i].flange_a);
-    connect(damper[i].flange_b, inertia[i].flange_a);
-  end for;
-  for i in 1:n-1 loop
-    connect(inertia[i].flange_b, spring[i+1].flange_a);
-    connect(inertia[i].flange_b, damper[i+1].flange_a);
-  end for;
-  connect(torque.flange, inertia[n].flange_b);
-end Chain{n};
-"""
+CHAIN = (ROOT / "benchmarks" / "models" / "chain.pshev.in").read_text()
 
 
 def hand_chain_rhs(n, J=0.01, c=1000.0, d=0.05, tau=1.0):

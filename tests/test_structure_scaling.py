@@ -13,6 +13,7 @@ between neighbours), and the pieces that make it scale without changing the resu
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -27,31 +28,8 @@ from pshev_dsl import api
 
 J, C, D, TAU = 0.01, 1000.0, 0.05, 1.0
 
-CHAIN = """model Chain{n}
-  parameter Integer n = {n};
-  parameter Real J = 0.01;
-  parameter Real c = 1000;
-  parameter Real d = 0.05;
-  Rotational.Components.Fixed fixed;
-  Rotational.Components.Spring spring[n](each c = c);
-  Rotational.Components.Damper damper[n](each d = d);
-  Rotational.Components.Inertia inertia[n](each J = J, each phi(start = 0, fixed = true),
-    each w(start = 0, fixed = true));
-  Rotational.Sources.ConstantTorque torque(tau_constant = 1);
-equation
-  connect(fixed.flange, spring[1].flange_a);
-  connect(fixed.flange, damper[1].flange_a);
-  for i in 1:n loop
-    connect(spring[i].flange_b, inertia[i].flange_a);
-    connect(damper[i].flange_b, inertia[i].flange_a);
-  end for;
-  for i in 1:n-1 loop
-    connect(inertia[i].flange_b, spring[i+1].flange_a);
-    connect(inertia[i].flange_b, damper[i+1].flange_a);
-  end for;
-  connect(torque.flange, inertia[n].flange_b);
-end Chain{n};
-"""
+CHAIN = (Path(__file__).resolve().parents[1] / "benchmarks" / "models" /
+         "chain.pshev.in").read_text()  # the model bench_compile.py times
 
 
 def chain_dae(tmp_path, n):
