@@ -46,7 +46,7 @@ NO_INT = np.zeros(0, dtype=np.int64)
 
 @pytest.fixture(scope="module")
 def mod(tmp_path_factory):
-    source = native.module_source(FUNCTIONS, 2, 1)
+    source = native.module_source(FUNCTIONS)
     return native.load_module(source, "test_dopri5", tmp_path_factory.mktemp("native"))
 
 

@@ -34,8 +34,6 @@ from numba import njit
 from compiler.runtime.native import signature
 
 SIGNATURE = signature()
-N_STATES = {n_states}
-N_RELATIONS = {n_relations}
 
 
 @njit(cache=True)
@@ -73,9 +71,9 @@ def function_type():
     return types.FunctionType(signature())
 
 
-def module_source(functions: str, n_states: int, n_relations: int) -> str:
+def module_source(functions: str) -> str:
     """The native module of a model: the header, then its `rhs` and `crossings`."""
-    return HEADER.format(n_states=n_states, n_relations=n_relations) + functions.rstrip() + "\n"
+    return HEADER + functions.rstrip() + "\n"
 
 
 def directory() -> Path:
@@ -111,8 +109,7 @@ def model_functions(compiled):
     source."""
     if not compiled.native_source or not available():
         return None
-    source = module_source(compiled.native_source, compiled.n_states,
-                           len(compiled.relation_names))
+    source = module_source(compiled.native_source)
     key = hashlib.sha256(source.encode()).hexdigest()[:20]
     mod = load_module(source, key, directory())
     from compiler.runtime import dopri5  # its loop: compiled once, then cached
