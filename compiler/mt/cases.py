@@ -6,6 +6,20 @@ from dataclasses import dataclass, field
 import numpy as np
 
 MODEL = "PSHEV.Scenarios.ModeTransition"
+MODELS = {"ideal": MODEL, "compliant": "PSHEV.Scenarios.ModeTransitionCompliant"}
+
+# Scenario parameters `pshev mt --param NAME=VALUE` documents (any ModeTransition parameter is
+# accepted; these are the ones a study varies).
+SCENARIO_PARAMETERS = {
+    "v_kmh": "cruise speed at the start and at the MT request (km/h, default 30)",
+    "t_MT": "time of the MT request (s, default 3.5)",
+    "j_set": "preset jerk of the TCRL (m/s^3, default 7)",
+    "persons": "persons on board besides the driver, 75 kg each (default 0)",
+    "slope": "road slope, rise over run (default 0)",
+    "noise_seed": "seed of the sensor noise (default 0)",
+    "noise": "sensor noise scale: 1 = the stated levels (default), 0 = ideal sensors",
+}
+JSET_SWEEP = (3.0, 5.0, 7.0, 10.0, 15.0)
 
 STRATEGIES = {1: "BC", 2: "TCRL", 3: "TCRL-ADFC"}
 STRATEGY_IDS = {name: k for k, name in STRATEGIES.items()}
@@ -62,6 +76,12 @@ def table3_cases(seed: int = 0) -> list[Case]:
                  f"MI {100 * err:.0f} %")
         out.append(Case(f"case{k}", title, params))
     return out
+
+
+def speed_cases() -> list[Case]:
+    """The nominal case at cruise speeds of 20 and 50 km/h."""
+    return [Case(f"v{v}", f"cruise {v} km/h (otherwise nominal)", {"v_kmh": float(v)})
+            for v in (20, 50)]
 
 
 def dste_cases() -> list[Case]:

@@ -244,3 +244,30 @@ def summary(runs, out_dir):
     b.legend(fontsize=7)
     b.set_title("|jerk| max")
     return _save(fig, out_dir, "summary.png")
+
+
+def fig_jset_sweep(sweep, out_dir):
+    """|jerk| max and MT duration against the preset jerk (the calibration trade-off)."""
+    from .metrics import mt_duration
+
+    plt = _plt()
+    fig, (a, b) = plt.subplots(1, 2, figsize=(10, 3.6))
+    for s in ("TCRL", "TCRL-ADFC"):
+        sel = sorted((r for r in sweep if C.STRATEGIES[r.spec.strategy] == s),
+                     key=lambda r: r.spec.j_set)
+        if not sel:
+            continue
+        js = [r.spec.j_set for r in sel]
+        a.plot(js, [r.metrics.jerk_max for r in sel], "o-", color=COLORS[s], label=s)
+        b.plot(js, [mt_duration(r.result.time, r.result["plant.w_eng"], r.spec.t_mt)
+                    for r in sel], "o-", color=COLORS[s], label=s)
+    a.plot([0, 16], [0, 16], color="k", lw=0.6, ls=":", label="|jerk| max = j_set")
+    a.set_xlabel("preset jerk j_set (m/s^3)")
+    a.set_ylabel("|jerk| max (m/s^3)")
+    b.set_xlabel("preset jerk j_set (m/s^3)")
+    b.set_ylabel("MT duration (s): request to 98 % of 1200 rpm")
+    for ax in (a, b):
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.suptitle("Preset jerk sweep (nominal case, realistic sensors)", fontsize=10)
+    return _save(fig, out_dir, "fig_jset_sweep.png")

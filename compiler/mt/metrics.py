@@ -155,3 +155,11 @@ def _uniform_step(time) -> float:
     if np.max(np.abs(d - dt)) > 1e-6 * dt + 1e-12:
         raise ValueError("metrics need a uniform time grid (record without event points)")
     return dt
+
+
+def mt_duration(time, w_eng, t_mt: float, w_target: float = 1200 * np.pi / 30,
+                share: float = 0.98) -> float:
+    """Seconds from the MT request until the engine first reaches `share` of its ECVT speed
+    (nan if it does not within the run)."""
+    sel = np.nonzero((time >= t_mt) & (np.asarray(w_eng) >= share * w_target))[0]
+    return float(time[sel[0]] - t_mt) if len(sel) else float("nan")

@@ -41,10 +41,16 @@ class RunSpec:
     case: C.Case
     strategy: int
     j_set: float = 7.0
+    overrides: tuple = ()  # ((name, value), ...): `pshev mt --param`, applied after the case
+    tag: str = ""  # added to the label (sweeps)
 
     @property
     def label(self) -> str:
-        return f"{self.case.name}_{C.STRATEGIES[self.strategy]}"
+        return f"{self.case.name}{self.tag}_{C.STRATEGIES[self.strategy]}"
+
+    @property
+    def t_mt(self) -> float:
+        return float(dict(self.overrides).get("t_MT", self.case.params.get("t_MT", C.T_MT)))
 
 
 @dataclass
@@ -62,11 +68,11 @@ class Run:
 
 def scenario_params(spec: RunSpec, prefix: str = "") -> dict:
     """Parameter overrides for compiler.runtime.simulate (names of ModeTransition)."""
-    return {prefix + k: float(v) for k, v in C.run_params(spec.case, spec.strategy,
-                                                           spec.j_set).items()}
+    params = {**C.run_params(spec.case, spec.strategy, spec.j_set), **dict(spec.overrides)}
+    return {prefix + k: float(v) for k, v in params.items()}
 
 
-def run_one(compiled, spec: RunSpec, start=None, stop=None, t_from: float = C.T_MT,
+def run_one(compiled, spec: RunSpec, start=None, stop=None, t_from: float | None = None,
             arms_window: float = ARMS_WINDOW, method: str | None = METHOD) -> Run:
     """Simulate one (case, strategy) and compute its metrics."""
     from compiler.runtime import simulate
@@ -79,6 +85,7 @@ def run_one(compiled, spec: RunSpec, start=None, stop=None, t_from: float = C.T_
                    method=method, params=params, progress=False)
     compile_wall = res.stats.wall.get("native load", 0.0)  # the first run of the model only
     wall = _time.perf_counter() - t0 - compile_wall
+    t_from = spec.t_mt if t_from is None else t_from
     m = run_metrics(res.time, res["plant.jerk"], res["plant.acc"], t_from, arms_window)
     return Run(spec, res, m, wall, float(res.time[-1] - res.time[0]),
                extra={"native compilation": compile_wall})
@@ -116,14 +123,23 @@ def write_csv(run: Run, out_dir: str) -> str:
     return path
 
 
-def default_specs(case_names, strategies, j_set: float, seed: int = 0) -> list[RunSpec]:
-    """Specs for the chosen cases ('nominal', 'case1'..'case3', 'dste_a', 'dste_b')."""
-    table = {c.name: c for c in [C.NOMINAL, *C.table3_cases(seed), *C.dste_cases()]}
-    specs = []
-    for name in case_names:
-        for s in strategies:
-            specs.append(RunSpec(table[name], s, j_set))
-    return specs
+def default_specs(case_names, strategies, j_set: float, seed: int = 0,
+                  overrides=()) -> list[RunSpec]:
+    """Specs for the chosen cases ('nominal', 'case1'..'case3', 'v20', 'v50', 'dste_a',
+    'dste_b'); `overrides` (name, value) pairs reach every run."""
+    table = {c.name: c for c in [C.NOMINAL, *C.table3_cases(seed), *C.speed_cases(),
+                                 *C.dste_cases()]}
+    over = dict(overrides)
+    j = float(over.pop("j_set", j_set))
+    return [RunSpec(table[name], s, j, tuple(over.items())) for name in case_names
+            for s in strategies]
+
+
+def jset_specs(strategies, values=C.JSET_SWEEP, overrides=()) -> list[RunSpec]:
+    """The nominal case at each preset jerk of the sweep."""
+    over = tuple((k, v) for k, v in overrides if k != "j_set")
+    return [RunSpec(C.NOMINAL, s, float(j), over, tag=f"_j{j:g}") for j in values
+            for s in strategies]
 
 
 def realtime_factor(runs) -> float:

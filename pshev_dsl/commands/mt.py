@@ -24,6 +24,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--all", action="store_true",
                         help="everything: nominal and Table 3 cases, all strategies, Fig 16")
     parser.add_argument("--seed", type=int, default=0, help="seed of the random road slopes")
+    parser.add_argument("--plant", default="ideal", choices=["ideal", "compliant"],
+                        help="the ideal lever (default) or the compliant planetary of eq (3)-(8)")
+    parser.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                        help="a scenario parameter for every run (repeatable): v_kmh, t_MT, "
+                             "j_set, persons, slope, noise_seed, noise (0 = ideal sensors), or "
+                             "any other parameter of PSHEV.Scenarios.ModeTransition")
+    parser.add_argument("--speeds", action="store_true",
+                        help="also run the nominal case at 20 and 50 km/h")
+    parser.add_argument("--jset-sweep", action="store_true",
+                        help="the nominal case at j_set = 3, 5, 7, 10, 15 m/s^3 (TCRL, TCRL-ADFC): "
+                             "|jerk| max and MT duration against the preset")
     parser.add_argument("--out", default="mt_out", help="folder for the CSV files and figures")
     parser.add_argument("--no-figures", action="store_true", help="write no PNG figures")
     parser.add_argument("--arms-window", type=float, default=1.0,
@@ -43,20 +54,36 @@ def run(args) -> int:
 
     strategies, case_names, dste = _selection(args, C)
     _check_numbers(args)
-    compiled = _compiled(C.MODEL)
-    specs = study.default_specs(case_names, strategies, args.jset, args.seed)
+    overrides = _overrides(args.param)
+    _check_out(args.out)
+    compiled = _compiled(C.MODELS[args.plant])
+    _check_names(compiled, overrides)
+    if args.speeds or args.all:
+        case_names += ["v20", "v50"]
+    specs = study.default_specs(case_names, strategies, args.jset, args.seed, overrides)
     if dste:  # the observer check of Fig 16 runs with the full DCCS
-        specs += study.default_specs(["dste_a", "dste_b"], [3], args.jset, args.seed)
-    runs = study.run_all(compiled, specs, progress=False if args.quiet else None,
-                         start=args.start, stop=args.stop, arms_window=args.arms_window,
-                         method=args.method)
+        specs += study.default_specs(["dste_a", "dste_b"], [3], args.jset, args.seed, overrides)
+    if args.jset_sweep:
+        specs += study.jset_specs([2, 3], overrides=overrides)
+    every = study.run_all(compiled, specs, progress=False if args.quiet else None,
+                          start=args.start, stop=args.stop, arms_window=args.arms_window,
+                          method=args.method)
+    runs = [r for r in every if not r.spec.tag]
+    sweep = [r for r in every if r.spec.tag]
     checks = _checks(runs)
     os.makedirs(args.out, exist_ok=True)
-    csvs = [study.write_csv(r, args.out) for r in runs]
+    csvs = [study.write_csv(r, args.out) for r in every]
     figures = [] if args.no_figures else _figures(runs, args.out)
+    if sweep and not args.no_figures:
+        from compiler.mt import figures as F
+
+        figures.append(F.fig_jset_sweep(sweep, args.out))
     if args.json:
         doc = report.as_json(runs, args.jset, args.arms_window)
         doc["checks"] = checks
+        doc["jset_sweep"] = _sweep_rows(sweep)
+        doc["plant"] = args.plant
+        doc["params"] = dict(overrides)
         doc["files"] = {"csv": csvs, "figures": figures}
         print(json.dumps(doc, indent=2, default=float))
         return 0
@@ -64,7 +91,9 @@ def run(args) -> int:
     print()
     for line in _check_lines(checks):
         print(line)
-    print(_speed_line(runs, C, study))
+    for line in _sweep_lines(_sweep_rows(sweep)):
+        print(line)
+    print(_speed_line(runs or every, C, study))
     print(f"wrote {len(csvs)} CSV file(s) and {len(figures)} figure(s) to {args.out}/")
     return 0
 
@@ -92,6 +121,33 @@ def _check_numbers(args):
         raise UsageError(f"--arms-window must be positive (got {args.arms_window:g})")
     if args.start is not None and args.stop is not None and args.stop <= args.start:
         raise UsageError("--stop must be after --start")
+
+
+def _overrides(items) -> tuple:
+    """`--param NAME=VALUE` items as ((name, float), ...)."""
+    out = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep or not name.strip():
+            raise UsageError(f"--param takes NAME=VALUE (got '{item}')")
+        try:
+            out[name.strip()] = float(value)
+        except ValueError:
+            raise UsageError(f"--param {name.strip()}: '{value}' is not a number") from None
+    return tuple(out.items())
+
+
+def _check_names(compiled, overrides) -> None:
+    known = set(getattr(compiled, "parameter_names", ()))
+    for name, _ in overrides:
+        if known and name not in known:
+            raise UsageError(f"--param {name}: no such parameter of the scenario (try v_kmh, "
+                             "t_MT, j_set, persons, slope, noise_seed, noise)")
+
+
+def _check_out(out: str) -> None:
+    if os.path.exists(out) and not os.path.isdir(out):
+        raise UsageError(f"--out {out}: exists and is not a folder")
 
 
 def _compiled(model):
@@ -128,6 +184,27 @@ def _checks(runs) -> dict:
                 {"spectrum_window": window, "spectrum_peak": sp.peak_frequency,
                  "firing_frequency": fire})
     return out
+
+
+def _sweep_rows(sweep) -> list[dict]:
+    from compiler.mt import cases as C
+    from compiler.mt.metrics import mt_duration
+
+    return [{"strategy": C.STRATEGIES[r.spec.strategy], "j_set": r.spec.j_set,
+             "jerk_max": r.metrics.jerk_max,
+             "mt_duration": mt_duration(r.result.time, r.result["plant.w_eng"], r.spec.t_mt)}
+            for r in sweep]
+
+
+def _sweep_lines(rows) -> list[str]:
+    if not rows:
+        return []
+    lines = ["j_set sweep (nominal): strategy, j_set, |jerk| max, MT duration (request to 98 % "
+             "of 1200 rpm)"]
+    for r in rows:
+        lines.append(f"  {r['strategy']:10s} {r['j_set']:5.1f} {r['jerk_max']:8.2f} m/s^3 "
+                     f"{r['mt_duration']:7.3f} s")
+    return lines
 
 
 def _check_lines(checks):
