@@ -36,11 +36,12 @@ class Trimmed:
         return self.res[name][:-1]
 
 
-def run(model, stop, ts=1e-3):
+def run(model, stop, ts=1e-3, params=None):
     from pshev_dsl import api
 
     m = api.load(BENCH, model=f"DCCSTests.{model}")
-    return Trimmed(m.simulate(start=0.0, stop=stop, interval=ts, method="RK45", progress=False))
+    return Trimmed(m.simulate(start=0.0, stop=stop, interval=ts, method="RK45", progress=False,
+                              params=params or {}))
 
 
 def close(a, b, tol=TOL):
@@ -224,10 +225,24 @@ def test_tcrl_stage3_follows_the_carrier_torque_and_scales_the_step_as_the_hand_
 def test_torque_estimator_eq41_and_eq28():
     r = run("Estimator", 0.02)
     t = r.time
-    S1 = (10 + 100 * t) - J1 * (50 - 1000 * t)
-    S2 = 30 * np.sin(20 * t) - J2 * 20 * np.cos(30 * t)
+    S1 = 10 + 100 * t
+    S2 = 30 * np.sin(20 * t)
     assert close(r["est.T_Rg_hat"], 1.03 * (I1 * S1 + I2 * S2))
     assert close(r["est.T_c_hat"], 0.95 * (-(1 - I1) * S1 - (1 - I2) * S2))
+
+
+def test_torque_estimator_carrier_torque_from_the_damper_twist():
+    r = run("Estimator", 0.02, params={"carrierSource": 1})
+    t = r.time
+    a_c = (I2 * (50 - 1000 * t) - I1 * 20 * np.cos(30 * t)) / (I2 - I1)
+    assert close(r["est.T_c_hat"], 0.95 * (40 + 5 * np.sin(250 * t) - 0.0039 * a_c))
+
+
+def test_tcrl_commands_stay_within_the_motor_torque_and_power_limits():
+    r = run("TCRLLimits", 0.05)
+    assert np.max(r["tcrl.Y1"]) == pytest.approx(50e3 / 800, rel=1e-12)  # power limit
+    assert np.min(r["tcrl.Y2"]) == pytest.approx(-246, rel=1e-12)  # torque limit
+    assert r["tcrl.Y1"][-1] == pytest.approx(62.5) and r["tcrl.Y2"][-1] == pytest.approx(-246)
 
 
 def test_wheel_speed_observer_is_the_exact_zoh_discretization_with_the_sensor_correction():
