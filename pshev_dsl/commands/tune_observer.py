@@ -45,6 +45,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     o = parser.add_argument_group("output")
     o.add_argument("--json", action="store_true", help="print the result as JSON")
     o.add_argument("--write", metavar="FILE.pshev", help="write the gain as a record ObserverGain")
+    o.add_argument("--write-estimator", metavar="FILE.pshev",
+                   help="write the Kalman gains of the DCCS's motor and engine observers (the "
+                        "record PSHEV.DCCS.EstimatorGains, from the sensors' stated noise)")
     o.add_argument("--plot", metavar="FILE.png", help="plot best and mean fitness (as Fig 15)")
     o.add_argument("--compare-paper", action="store_true",
                    help="also print the side-by-side table with the paper's results")
@@ -58,6 +61,8 @@ def run(args) -> int:
     report = tune_and_report(params, args)
     if args.write:
         _write_record(args.write, report)
+    if args.write_estimator:
+        _write_estimator(args.write_estimator)
     if args.plot:
         plot_history(report.result.history, args.plot)
     print(json.dumps(report.as_json(), indent=2) if args.json else report.text())
@@ -307,6 +312,16 @@ def gain_record_text(r: Report) -> str:
                "such limit.")
     return gain_record(fields, "DSTE observer gain tuned by GA under the LMIs (58), seed eq (60)",
                        comment=comment)
+
+
+def _write_estimator(path: str) -> None:
+    from compiler.tuning.estimator import record_text
+
+    try:
+        with open(path, "w", encoding="utf-8") as f:
+            f.write(record_text())
+    except OSError as exc:
+        raise UsageError(f"cannot write {path}: {exc.strerror}") from None
 
 
 def _write_record(path: str, r: Report) -> None:
