@@ -89,7 +89,7 @@ class Model:
         hit = _load_by_source(key, roots) if key else None
         if hit is None:
             from compiler.codegen import compile_causal
-            hit = compile_causal(self.causal())
+            hit = compile_causal(self.causal(), use_cache=use_cache)
             if key:
                 _store_source_index(key, self.library.files_used(), roots, hit)
         self._stages["compiled"] = hit
@@ -177,21 +177,25 @@ def _load_by_source(key: str, roots=()):
     index = _cache_dir() / "index" / f"{key}.json"
     try:
         entry = json.loads(index.read_text())
-    except (OSError, ValueError):
+    except OSError:
         return None
-    for path, digest in entry.get("deps", []):
-        if _file_digest(path) != digest:
-            return None
-    if entry.get("folders") != _folders_state(roots):
+    except ValueError:
+        entry = None
+    from compiler.codegen.cache import load_cached, note
+    try:
+        fresh = all(_file_digest(path) == digest for path, digest in entry["deps"])
+        fresh = fresh and entry["folders"] == _folders_state(roots)
+        compiled_key = entry["compiled"] if fresh else None
+    except (TypeError, KeyError, ValueError):  # not the entry this module writes
+        note(f"the cache index entry {index} is damaged; compiled the model again")
         return None
-    from compiler.codegen.cache import load_cached
-    return load_cached(entry["compiled"])
+    return load_cached(compiled_key) if isinstance(compiled_key, str) else None
 
 
 def _store_source_index(key: str, files, roots, compiled) -> None:
     index = _cache_dir() / "index"
     try:
-        index.mkdir(parents=True, exist_ok=True)
+        index.mkdir(mode=0o700, parents=True, exist_ok=True)
         deps = [(str(f), _file_digest(str(f))) for f in files]
         entry = {"deps": deps, "folders": _folders_state(roots), "compiled": compiled.key}
         tmp = index / f"{key}.json.tmp{os.getpid()}"

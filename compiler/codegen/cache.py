@@ -1,13 +1,20 @@
 """The on-disk cache of CompiledModels, keyed by a content hash of the CausalModel.
 
-Directory: $PSHEV_CACHE, else ~/.cache/pshev. One pickle per key (`<key>.pkl`), written
-atomically. The key is the sha256 of a canonical text of the CausalModel (blocks, aliases,
-initial equations, starts, the variable table, parameter bindings, experiment) plus the
-code-generator version and the sympy version. Loading imports only
+Directory: $PSHEV_CACHE, else ~/.cache/pshev (created private, mode 0700). One pickle per
+key (`<key>.pkl`), written atomically. The key is the sha256 of a canonical text of the
+whole CausalModel and its DAE (every field, walked generically: blocks, aliases, initial
+equations, starts, the variable table, relations, when-clauses, assertions, experiment, ...)
+plus the code-generator version and the sympy version. Loading imports only
 compiler.codegen.compiled (no sympy, lark or networkx).
+
+A pickle executes code when loaded, so an entry is loaded only when it and its folders (up to
+the cache directory) belong to the user and are not writable by group or others
+(`untrusted`); an entry that fails that test or cannot be read is compiled again, with a
+note (`NOTES`, which the runtime passes on to the run's statistics).
 """
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import os
 import pickle
@@ -47,16 +54,66 @@ def cache_dir() -> Path:
     return Path(root) if root else Path.home() / ".cache" / "pshev"
 
 
+NOTES: list = []  # what the cache noticed (an unreadable or untrusted entry), to be shown
+
+
+def note(text: str) -> None:
+    if text not in NOTES:
+        NOTES.append(text)
+
+
+def take_notes() -> list:
+    """The notes since the last call (the runtime adds them to a run's statistics)."""
+    out = NOTES[:]
+    NOTES.clear()
+    return out
+
+
 def _path(key: str) -> Path:
     return cache_dir() / f"{key}.pkl"
 
 
+def untrusted(path: Path) -> str:
+    """Why `path` must not be loaded or imported ('' if it may): it or a folder above it, up
+    to the cache directory, belongs to another user or is writable by group or others."""
+    if not hasattr(os, "getuid"):
+        return ""
+    path, root = Path(path).absolute(), cache_dir().absolute()
+    chain = [path] + [p for p in path.parents if p == root or root in p.parents]
+    if root not in chain:
+        chain = [path, path.parent]
+    for p in chain:
+        try:
+            st = p.stat()
+        except OSError:
+            continue
+        if st.st_uid != os.getuid():
+            return f"{p} belongs to another user"
+        if st.st_mode & 0o022:
+            return f"{p} is writable by group or others (chmod go-w it)"
+    return ""
+
+
+def make_dir(folder: Path) -> None:
+    """Create a cache folder (and its parents) private to the user."""
+    folder.mkdir(mode=0o700, parents=True, exist_ok=True)
+
+
 def load_cached(key: str):
-    """The CompiledModel stored under `key`, or None (missing, unreadable or stale)."""
+    """The CompiledModel stored under `key`, or None (missing, unreadable, untrusted or
+    stale); an unreadable or untrusted entry is noted."""
+    path = _path(key)
+    if not path.exists():
+        return None
+    problem = untrusted(path)
+    if problem:
+        note(f"the cached model {path.name} was not loaded ({problem}); compiled it again")
+        return None
     try:
-        with open(_path(key), "rb") as f:
+        with open(path, "rb") as f:
             compiled = pickle.load(f)
-    except (OSError, pickle.UnpicklingError, EOFError, AttributeError, ImportError):
+    except Exception as e:  # noqa: BLE001 -- any damage means: compile again
+        note(f"the cache entry {path} is unreadable ({type(e).__name__}); compiled it again")
         return None
     if getattr(compiled, "version", None) != VERSION:
         return None
@@ -64,10 +121,13 @@ def load_cached(key: str):
 
 
 def store(compiled, key: str | None = None) -> Path | None:
-    """Write `compiled` under `key` (default: its own key); None if the cache is unwritable."""
+    """Write `compiled` under `key` (default: its own key); None if the cache is unwritable
+    or untrusted."""
     path = _path(key or compiled.key)
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
+        make_dir(path.parent)
+        if untrusted(path.parent):
+            return None
         fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
         with os.fdopen(fd, "wb") as f:
             pickle.dump(compiled, f, protocol=pickle.HIGHEST_PROTOCOL)
@@ -108,55 +168,43 @@ def _canon(e, out: list) -> None:
     out.append(")")
 
 
-def canonical_text(causal) -> str:
-    out: list = [VERSION, _sympy_version(), causal.name, "|states"]
-    for s in causal.states:
-        _canon(s, out)
-    out.append("|derivatives")
-    for s in causal.derivatives:
-        _canon(s, out)
-    for b in causal.blocks:
-        out.append("|" + type(b).__name__)
-        for name in ("target", "expr", "unknowns", "matrix", "rhs", "residuals", "start"):
-            if hasattr(b, name):
-                out.append(name)
-                _canon(getattr(b, name), out)
-        for a in getattr(b, "inner", ()):
-            out.append("inner")
-            _canon(a.target, out)
-            _canon(a.expr, out)
-        out.append(repr(getattr(b, "name", "")))
-        out.extend(repr(getattr(e, "text", "")) for e in getattr(b, "equations", ()) or ())
-    out.append("|aliases")
-    for s, e in causal.aliases:
-        _canon(s, out)
+def _canon_any(e, out: list) -> None:
+    """Append a canonical rendering of any part of the model: dataclasses field by field
+    (so that a new field of the IR is part of the key without being listed here),
+    mappings and sets in a sorted order, sympy expressions and plain values by _canon."""
+    if dataclasses.is_dataclass(e) and not isinstance(e, type):
+        out.append(type(e).__name__ + "{")
+        for f in dataclasses.fields(e):
+            out.append(f.name + "=")
+            _canon_any(getattr(e, f.name), out)
+            out.append(";")
+        out.append("}")
+    elif isinstance(e, dict) or hasattr(e, "items") and hasattr(e, "keys"):
+        items = sorted((_text(k), _text(v)) for k, v in e.items())
+        out.append("{" + ",".join(f"{k}:{v}" for k, v in items) + "}")
+    elif isinstance(e, (set, frozenset)):
+        out.append("set(" + ",".join(sorted(_text(v) for v in e)) + ")")
+    elif isinstance(e, (tuple, list)):
+        out.append("[")
+        for a in e:
+            _canon_any(a, out)
+            out.append(",")
+        out.append("]")
+    else:
         _canon(e, out)
-    out.append("|initial")
-    for e in causal.initial_equations:
-        _canon(e.residual, out)
-        out.append(repr(getattr(e, "text", "")))
-        out.append(repr(getattr(e, "span", None)))  # messages quote the file it came from
-    out.append("|starts")
-    _canon(causal.state_starts, out)
-    dae = causal.dae
-    out.append("|vars")
-    for v in dae.variables:
-        out.append(repr((v.name, v.kind, v.type, v.fixed, v.nominal)))
-        _canon(v.start, out)
-        _canon(v.binding, out)
-    out.append("|parameter_order")
-    out.extend(s.name for s in dae.parameter_order)
-    out.append("|events")
-    for r in dae.relations:
-        _canon(r.symbol, out)
-        _canon(r.expr, out)
-    for smp in dae.samples:
-        out.append(repr((smp.symbol.name, str(smp.start), str(smp.interval))))
-    for w in dae.when_clauses:
-        out.append(repr((w.branches, w.algorithm)))
-    for d in dae.discrete_equations:
-        out.append(repr(d[:2]))
-    out.append(repr(dae.experiment))
+
+
+def _text(e) -> str:
+    out: list = []
+    _canon_any(e, out)
+    return "\x1f".join(out)
+
+
+def canonical_text(causal) -> str:
+    """Everything the generated code depends on: the versions, then the CausalModel (with
+    its DAE) as a whole."""
+    out: list = [VERSION, _sympy_version()]
+    _canon_any(causal, out)
     return "\x1f".join(out)
 
 

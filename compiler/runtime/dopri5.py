@@ -1,10 +1,10 @@
 """The native explicit integrator: Dormand-Prince 5(4), dense output, relations, stiffness."""
 # `integrate` runs whole integration segments in machine code. Its compiled body
 # (`integrate_addresses`) is compiled once for all models, eagerly for one signature
-# (`SIGNATURE`), and cached by numba next to this file; the model's `rhs(t, x, k, dx) -> int`
-# and `crossings(t, x, k, g) -> int` (numba functions compiled for native.signature()) come
-# in as their machine addresses and are called as first-class functions of
-# native.function_type(). The method and its step-size control follow Dormand & Prince
+# (`SIGNATURE`), and cached by numba under the pshev cache folder (native.py); the model's
+# `rhs(t, x, k, dx) -> int` and `crossings(t, x, k, g) -> int` (numba functions compiled
+# for native.signature()) come in as their machine addresses and are called as first-class
+# functions of native.function_type(). The method and its step-size control follow Dormand & Prince
 # (1980) and Hairer, Norsett & Wanner, Solving Ordinary Differential Equations I, sections
 # II.4-II.6 (DOPRI5: PI control, dense output of order 4, stiffness detection).
 #
@@ -15,11 +15,13 @@
 import math
 
 import numpy as np
-from numba import njit, types
-from numba.core import cgutils
-from numba.extending import intrinsic
 
 from compiler.runtime import native
+
+native.configure_numba_cache()  # the loop's machine code goes under the pshev cache folder
+from numba import njit, types  # noqa: E402
+from numba.core import cgutils  # noqa: E402
+from numba.extending import intrinsic  # noqa: E402
 
 WORK_ROWS = 14
 _DP_K1, _DP_K2, _DP_K3, _DP_K4, _DP_K5, _DP_K6, _DP_K7 = 5, 6, 7, 8, 9, 10, 11

@@ -14,6 +14,14 @@ Contract of the generated functions (float64 C-contiguous arrays):
     crossings(t, x, k, g) -> int   g[i] := lhs - rhs of relation i (0 on success)
 numba is optional: without it (or for a model without native source) the runtime uses the
 scipy integrators.
+
+Every file the native path writes or loads is under the pshev cache directory: the model
+modules in `native/`, and numba's machine code (of the models and of the DOPRI5 loop) in
+`numba/`, through NUMBA_CACHE_DIR, set before numba compiles (`configure_numba_cache`).
+numba's index files are pickles and the model modules are imported, so when the cache
+directory is not trusted (cache.untrusted: another user's, or writable by group or others)
+both go to a private temporary folder of the process instead, with a note: the code is
+compiled again.
 """
 from __future__ import annotations
 
@@ -76,19 +84,85 @@ def module_source(functions: str) -> str:
     return HEADER + functions.rstrip() + "\n"
 
 
-def directory() -> Path:
-    from compiler.codegen.cache import cache_dir
+_PRIVATE: list = []  # a private temporary folder of this process, made on first need
 
-    return cache_dir() / "native"
+
+def _private() -> Path:
+    if not _PRIVATE:
+        import atexit
+        import shutil
+
+        _PRIVATE.append(Path(tempfile.mkdtemp(prefix="pshev-native-")))
+        atexit.register(shutil.rmtree, _PRIVATE[0], True)
+    return _PRIVATE[0]
+
+
+def root() -> Path:
+    """The folder under which native files go: the cache directory, or (with a note) a
+    private temporary folder when the cache directory is not trusted. An uncreatable cache
+    directory is returned as it is (writing there fails with the OSError the runtime
+    reports)."""
+    from compiler.codegen.cache import cache_dir, make_dir, note, untrusted
+
+    folder = cache_dir()
+    try:
+        make_dir(folder)
+    except OSError:
+        return folder
+    problem = untrusted(folder / "numba") or untrusted(folder / "native") or _unsafe_files(
+        folder / "numba")
+    if not problem:
+        return folder
+    note(f"native code is not loaded from the cache ({problem}); compiled it again in "
+         f"{_private()}")
+    return _private()
+
+
+def _unsafe_files(folder: Path) -> str:
+    """The first file under `folder` that another user owns or others may write, as a
+    reason ('' if none)."""
+    from compiler.codegen.cache import untrusted
+
+    if not folder.is_dir():
+        return ""
+    for f in folder.rglob("*"):
+        problem = untrusted(f)
+        if problem:
+            return problem
+    return ""
+
+
+def directory() -> Path:
+    return root() / "native"
+
+
+def configure_numba_cache() -> Path:
+    """Point numba's cache at `<root>/numba` (before numba compiles: the environment for
+    its compiler's config reloads, numba.config for a numba already imported)."""
+    folder = root() / "numba"
+    try:
+        from compiler.codegen.cache import make_dir
+
+        make_dir(folder)
+    except OSError:  # an unwritable cache: numba's cache then goes to a private folder
+        folder = _private() / "numba"
+    os.environ["NUMBA_CACHE_DIR"] = str(folder)
+    config = sys.modules.get("numba.core.config")
+    if config is not None:
+        config.CACHE_DIR = str(folder)
+    return folder
 
 
 def load_module(source: str, key: str, where: Path):
     """Import the module `source` from `where/pshev_native_<key>.py` (written if absent or
-    different); numba keeps its machine code in `where/__pycache__`. Cached per process."""
+    different); numba keeps its machine code under NUMBA_CACHE_DIR. Cached per process."""
     mod = _MODULES.get(key)
     if mod is not None:
         return mod
-    where.mkdir(parents=True, exist_ok=True)
+    from compiler.codegen.cache import make_dir
+
+    make_dir(where)
+    configure_numba_cache()
     path = where / f"pshev_native_{key}.py"
     if not path.exists() or path.read_text() != source:
         fd, tmp = tempfile.mkstemp(dir=where, suffix=".tmp")

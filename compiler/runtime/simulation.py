@@ -89,8 +89,11 @@ def simulate(compiled, start=None, stop=None, interval=None, tolerance=None, met
     wall["initialization"] = _time.perf_counter() - t
     times = output_times(opts["start"], opts["stop"], opts["interval"])
     t = _time.perf_counter()
-    notes: list = []
+    from compiler.codegen.cache import take_notes
+
+    notes: list = take_notes()  # a cache entry compiled again, and why
     opts["native"] = native_functions(compiled, opts, notes)
+    notes += [n for n in take_notes() if n not in notes]
     wall["native load"] = _time.perf_counter() - t
     stats = Stats(method=opts["method"], output_points=len(times), notes=notes, **init_stats)
     integration = (HybridIntegration if hybrid else Integration)(compiled, events, opts, stats,
