@@ -67,6 +67,22 @@ def _getter(slots):
     return itemgetter(*slots)
 
 
+class Acts:
+    """The reinit requests (the last value per state) and action messages (each once) of the
+    passes of one event iteration step."""
+
+    def __init__(self):
+        self.reinit, self.messages = {}, []
+
+    def add(self, requests, messages) -> None:
+        for i, value in requests:
+            self.reinit[i] = value
+        self.messages += [k for k in messages if k not in self.messages]
+
+    def result(self):
+        return list(self.reinit.items()), self.messages
+
+
 class Hybrid(Events):
     """The knowns vector with its discrete part, the event iteration and the sample clocks."""
 
@@ -171,15 +187,19 @@ class Hybrid(Events):
 
     def consistent(self, t, x, time_event: bool):
         """Step 2: the discrete values consistent with the relations, pre held.
-        Returns (reinit requests, action messages, iterations used)."""
-        d, seen = self.knowns, {}
+        Returns (reinit requests, action messages, iterations used). The requests and
+        actions of every pass in which a branch fired count: a branch that changes a discrete
+        variable of its own condition (`when V >= Vmax then reinit(V, 0); Vmax = pre(Vmax) +
+        0.25;`) no longer fires in the next pass, but it fired in this event."""
+        d, seen, acts = self.knowns, {}, Acts()
         for it in range(MAX_ITERATIONS):
             changes, r, m = self.one_pass(t, x, time_event)
+            acts.add(r, m)
             if not changes or (self.acyclic and self.sensitive.isdisjoint(
                     s for s in changes if s not in self.relation_set)):
-                return r, m, it + 1  # (a pass in sorted order feeds nothing back: done)
+                return (*acts.result(), it + 1)  # (a pass in sorted order feeds nothing back)
             if self.acyclic and not self.initializing and self.quiet(t, x, time_event):
-                return r, m, it + 1
+                return (*acts.result(), it + 1)
             self.track(changes)
             state = self._hybrid_of(d)
             if state in seen:  # the fixed-point iteration cycles: search the configurations

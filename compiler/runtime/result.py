@@ -91,12 +91,20 @@ class Result:
         return tuple(n for n in self.names if n in chosen)
 
     def to_csv(self, path, patterns=None) -> None:
-        """Write "time" and the selected variables, one row per output point."""
+        """Write "time" and the selected variables, one row per output point, to a path or
+        an open text file."""
         names = self.select(patterns)
         cols = [self._index[n] for n in names]
         data = np.column_stack([self.time, self.values[:, cols]]) if cols else self.time[:, None]
         header = ",".join('"' + n.replace('"', '""') + '"' for n in ("time", *names))
+        if hasattr(path, "write"):  # an open text file (the CLI's stdout)
+            _write_rows(path, header, data)
+            return
         with open(path, "w", encoding="utf-8", newline="") as f:
-            f.write(header + "\n")
-            for row in data.tolist():
-                f.write(",".join(map(repr, row)) + "\n")
+            _write_rows(f, header, data)
+
+
+def _write_rows(f, header: str, data) -> None:
+    f.write(header + "\n")
+    for row in data.tolist():
+        f.write(",".join(map(repr, row)) + "\n")
