@@ -192,6 +192,15 @@ class Generator:
         return deps
 
     # relations (zero crossings) ---------------------------------------------------------
+    def relation_texts(self) -> tuple:
+        """'lhs op rhs (file:line:col)' of each relation of self.rels, for messages."""
+        where = {r.symbol.name: r for r in self.dae.relations}
+        out = []
+        for name, *_ in self.rels:
+            r = where[name]
+            out.append(f"{r.expr}" + (f" ({r.span})" if r.span else ""))
+        return tuple(out)
+
     def relations(self, knowns) -> list:
         """(name, op, g, slot, event time | None) for each relation the blocks use.
 
@@ -474,6 +483,7 @@ class Generator:
             relation_ops=tuple(r[1] for r in self.rels),
             relation_slots=tuple(r[3] for r in self.rels),
             relation_is_time=tuple(r[4] is not None for r in self.rels),
+            relation_texts=self.relation_texts(),
             initial_slot=(len(params) + discrete.index("initial()")
                           if "initial()" in discrete else -1),
             init_texts=init["texts"], init_spans=init["spans"],

@@ -50,6 +50,8 @@ _DP_SAFE, _DP_FACMIN, _DP_FACMAX, _DP_BETA = 0.9, 0.2, 10.0, 0.04
 _DP_EXPO1 = 0.2 - 0.75 * _DP_BETA
 _DP_LOG_1EM4 = math.log(1e-4)
 _DP_CONTINUE = -99  # internal: no reason to return after this step
+# fractions of a step at which the relations are checked too (as events.INTERIOR)
+INTERIOR = (0.25, 0.5, 0.75)
 
 
 def _signature():
@@ -236,6 +238,32 @@ def _dp_relation_changed(g, frozen, watch, ops, eps):
 
 
 @njit(cache=True)
+def _dp_dense_at(work, t_old, h, t, y):
+    """y := the last step's dense output at t."""
+    theta = (t - t_old) / h
+    theta1 = 1.0 - theta
+    for i in range(y.shape[0]):
+        y[i] = work[0, i] + theta * (work[1, i] + theta1 * (
+            work[2, i] + theta * (work[3, i] + theta1 * work[4, i])))
+
+
+@njit(cache=True)
+def _dp_changed_inside(crossings, t, h, k, g, frozen, watch, ops, eps, work, y):
+    """1 if a watched relation differs from frozen at one of the INTERIOR points of the
+    step (on its dense output, rows 0..4 of work: computed), -code if crossings failed, else
+    0. A relation true only inside a step (a narrow pulse) would otherwise go unseen."""
+    for f in INTERIOR:
+        tm = t + f * h
+        _dp_dense_at(work, t, h, tm, y)
+        code = crossings(tm, y, k, g)
+        if code != 0:
+            return -code
+        if _dp_relation_changed(g, frozen, watch, ops, eps) != 0:
+            return 1
+    return 0
+
+
+@njit(cache=True)
 def _dp_stiffness_ratio(h, work):
     """Hairer's estimate h*|lambda| = h*|k7 - k6| / |y1 - y(stage 6)|; 0 if undefined."""
     num = 0.0
@@ -329,6 +357,7 @@ def integrate_addresses(rhs_c, rhs_jit, crossings_c, crossings_jit, t, x, t_boun
         return _dp_finish(0, t, h, t, j, 0, 0, iasti, info)
     check_relations = frozen.shape[0] > 0 and watch.shape[0] > 0
     g = np.empty(frozen.shape[0])
+    yi = np.empty(x.shape[0])  # a state inside the step (the relations' interior check)
     k1, k2, k3, k4 = work[_DP_K1], work[_DP_K2], work[_DP_K3], work[_DP_K4]
     k5, k6, k7 = work[_DP_K5], work[_DP_K6], work[_DP_K7]
     ys, y1 = work[_DP_YS], work[_DP_Y1]
@@ -418,6 +447,15 @@ def integrate_addresses(rhs_c, rhs_jit, crossings_c, crossings_jit, t, x, t_boun
                 info[8] = t_new
                 return _dp_finish(-1, t, h_new, t_old, j, accepted - 1, rejected, iasti, info)
             changed = _dp_relation_changed(g, frozen, watch, ops, eps)
+            if changed == 0:
+                _dp_dense_coefficients(h, x, work)
+                changed = _dp_changed_inside(crossings, t, h, k, g, frozen, watch, ops, eps,
+                                             work, yi)
+                if changed < 0:
+                    info[7] = -changed
+                    info[8] = t + 0.5 * h
+                    return _dp_finish(-1, t, h_new, t_old, j, accepted - 1, rejected, iasti,
+                                      info)
         stiff = False
         if stiff_check > 0 and (accepted % stiff_check == 0 or iasti > 0):
             iasti, nonsti = _dp_stiffness_count(h, work, iasti, nonsti)
@@ -454,16 +492,6 @@ def _dp_truth(v, op):
     if op == 2:
         return v > 0.0
     return v >= 0.0
-
-
-@njit(cache=True)
-def _dp_dense_at(work, t_old, h, t, y):
-    """y := the last step's dense output at t."""
-    theta = (t - t_old) / h
-    theta1 = 1.0 - theta
-    for i in range(y.shape[0]):
-        y[i] = work[0, i] + theta * (work[1, i] + theta1 * (
-            work[2, i] + theta * (work[3, i] + theta1 * work[4, i])))
 
 
 @njit(_locate_signature(), cache=True)

@@ -3,8 +3,8 @@
 Each relation `lhs op rhs` outside noEvent has a slot in the knowns vector that the compiled
 functions read; between events the slot is frozen, so the right-hand side stays smooth.
 * state events: after every accepted step the crossing functions g = lhs - rhs are evaluated
-  at the step end; a relation whose truth differs from its frozen value crossed inside the
-  step, and the crossing is located on the solver's dense output (Illinois false position,
+  at the step end and at INTERIOR points of the step's dense output; a relation whose truth
+  differs from its frozen value there crossed inside the step, and the crossing is located on the solver's dense output (Illinois false position,
   down to ~1e-12 relative in time, far below the integrator's tolerance);
 * time events: relations linear in time (`time >= T`, sources' start times) are hit exactly:
   integration segments end at the next event time;
@@ -22,6 +22,19 @@ from pshev_dsl.diagnostics import SimulationError
 MAX_ITERATIONS = 50
 MAX_EVENTS = 100_000
 SIMULTANEOUS = 1e-10  # relative time within which located crossings are one event
+# Fractions of each accepted step at which the state relations are checked on the dense
+# output, besides its end (as dopri5.INTERIOR): a relation true only inside one step (a
+# narrow pulse, a ball's short flight) would otherwise go unseen.
+INTERIOR = (0.25, 0.5, 0.75)
+# Zeno behaviour (event accumulation): the last ZENO_WINDOW intervals between crossings of
+# one relation in one direction shrink geometrically (each ratio below ZENO_RATIO, the
+# limit points extrapolated from both halves of the window agree), the last is shorter than
+# the output interval, and their limit lies before the stop time. A bouncing ball without a
+# rule for its rest would otherwise fall through the floor once its flights got shorter than
+# the integrator resolves.
+ZENO_WINDOW = 10
+ZENO_RATIO = 0.97
+ZENO_AGREE = 0.05  # the two limits agree within this fraction of the window's span
 _OPS = {"<": lambda g: g < 0, "<=": lambda g: g <= 0, ">": lambda g: g > 0,
         ">=": lambda g: g >= 0}
 
@@ -43,6 +56,8 @@ class Events:
                                 if not is_time]
         self.state_events = 0
         self.time_events = 0
+        self.crossing_times: dict = {}  # (relation, new truth) -> its last crossing times
+        self.zeno_interval, self.zeno_stop = 0.0, math.inf  # set by the integration
         self.binder = compiled.binder(self.knowns)  # parameters fixed for the run
         self.fns = self.binder(self.knowns)
 
@@ -119,6 +134,23 @@ class Events:
         frozen = self.values()
         return [k for k in self.state_relations if now[k] != frozen[k]]
 
+    def changed(self, t, x) -> list:
+        """As crossed, without the checks a subclass adds at step ends."""
+        return Events.crossed(self, t, x)
+
+    def crossed_inside(self, dense, a: float, b: float):
+        """The relations that differ from their frozen value at the first INTERIOR point of
+        (a, b) where any does, and that point: (ks, t); ([], b) if none does."""
+        if not self.state_relations or not b > a:
+            return [], b
+        ts = [a + f * (b - a) for f in INTERIOR]
+        states = dense(ts).T
+        for t, x in zip(ts, states):
+            ks = self.changed(t, x)
+            if ks:
+                return ks, t
+        return [], b
+
     def locate(self, dense, a: float, b: float, ks) -> float:
         """Earliest time in (a, b] at which one of the relations `ks` changes; relations that
         change within SIMULTANEOUS of it (two crossing functions with the same root, one
@@ -130,10 +162,33 @@ class Events:
         window = SIMULTANEOUS * max(1.0, abs(first))
         best = max(r for r in roots if r <= first + window) if roots else b
         self.state_events += 1
+        for k, r in zip(ks, roots):
+            if r <= first + window:
+                self.zeno_check(k, not frozen[k], best)
         if self.state_events + self.time_events > MAX_EVENTS:
             raise SimulationError(f"more than {MAX_EVENTS} events by time {best:.10g}; the "
                                   f"model may chatter (relations: {', '.join(self.c.relation_names)})")
         return best
+
+    def relation_text(self, k: int) -> str:
+        texts = getattr(self.c, "relation_texts", ())
+        return texts[k] if k < len(texts) else self.c.relation_names[k]
+
+    def zeno_check(self, k: int, truth: bool, t: float) -> None:
+        """Record relation k's crossing to `truth` at t; stop at event accumulation."""
+        times = self.crossing_times.setdefault((k, truth), [])
+        times.append(t)
+        del times[:-ZENO_WINDOW - 2]
+        limit = zeno_limit(times, self.zeno_interval)
+        if limit is not None and limit < self.zeno_stop:
+            d = times[-1] - times[-2]
+            raise SimulationError(
+                f"event accumulation (Zeno behaviour) at time {t:.10g}: the relation "
+                f"{self.relation_text(k)} became {'true' if truth else 'false'} "
+                f"{len(times)} times in the last {times[-1] - times[0]:.3g} s, at intervals "
+                f"shrinking to {d:.3g} s, towards time {limit:.10g}; the model needs a rule "
+                "for what happens there (e.g. a ball that stops bouncing when its speed "
+                "is small)")
 
     def _locate_one(self, dense, a, b, k, frozen) -> float:
         native = getattr(dense, "locate", None)  # the native solver's compiled search
@@ -164,3 +219,23 @@ class Events:
                     ga *= 0.5
                 side = 1
         return b
+
+
+def zeno_limit(times, interval: float):
+    """The time at which crossings at `times` accumulate (a geometric sequence of
+    intervals, the last shorter than `interval`), or None when they do not."""
+    if len(times) < ZENO_WINDOW + 2:
+        return None
+    d = [b - a for a, b in zip(times, times[1:])]
+    if not 0 < d[-1] < interval or min(d) <= 0:
+        return None
+    q = [b / a for a, b in zip(d, d[1:])]
+    if max(q) >= ZENO_RATIO:
+        return None
+    half = len(q) // 2
+    q1, q2 = sum(q[:half]) / half, sum(q[half:]) / (len(q) - half)
+    first = times[half + 1] + d[half] * q1 / (1 - q1)
+    last = times[-1] + d[-1] * q2 / (1 - q2)
+    if abs(first - last) > ZENO_AGREE * (last - times[0]):
+        return None
+    return last

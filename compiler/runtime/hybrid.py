@@ -326,9 +326,7 @@ class Hybrid(Events):
                               "equations may contradict each other, e.g. b = not pre(b))")
 
     def _relation_text(self, name) -> str:
-        texts = getattr(self.layout, "relation_texts", ())
-        k = self.c.relation_names.index(name)
-        return texts[k] if k < len(texts) else "a relation"
+        return self.relation_text(self.c.relation_names.index(name))
 
     def actions(self, t, numbers) -> None:
         L = self.layout
@@ -353,14 +351,19 @@ class Hybrid(Events):
     def crossed(self, t, x) -> list:
         """State relations whose value at the step end differs from the frozen one by more
         than rounding noise (|g| > CROSSING_EPS); checks the assert() equations otherwise."""
-        ks = []
-        if self.state_relations:
-            g, frozen, tests = self.fns["crossings"](t, x), self.values(), self.tests
-            ks = [k for k in self.state_relations
-                  if tests[k](g[k]) != frozen[k] and abs(g[k]) > CROSSING_EPS]
+        ks = self.changed(t, x)
         if not ks and self._checks:
             self.check(t, x)
         return ks
+
+    def changed(self, t, x) -> list:
+        """State relations whose value at (t, x) differs from the frozen one by more than
+        rounding noise (|g| > CROSSING_EPS)."""
+        if not self.state_relations:
+            return []
+        g, frozen, tests = self.fns["crossings"](t, x), self.values(), self.tests
+        return [k for k in self.state_relations
+                if tests[k](g[k]) != frozen[k] and abs(g[k]) > CROSSING_EPS]
 
     # initialization ----------------------------------------------------------------------
     def initial(self, compiled, t0: float):
@@ -641,7 +644,8 @@ class HybridIntegration(Integration):
         method, tol = self.opts["method"], self.opts["tolerance"]
         nominals = set(self.c.state_nominals)
         kwargs = dict(rtol=tol, atol=tol * nominals.pop() if len(nominals) == 1 else
-                      tol * np.asarray(self.c.state_nominals), max_step=max_step(self.opts))
+                      tol * np.asarray(self.c.state_nominals),
+                      max_step=max_step(self.opts, self.events.state_relations))
         if first_step:
             kwargs["first_step"] = first_step
         if method in ("BDF", "Radau", "LSODA") and self.c.has_jacobian:

@@ -14,8 +14,10 @@ when-clauses, sample(), pre() and discrete equations are refused with a clear me
 that half lands. Outputs are recorded inside the loop, with the relation values of their
 segment.
 
-The explicit methods step at most the output interval: a relation that changes twice within
-one step (a bouncing ball's height going up and down again) would otherwise go unseen.
+The explicit methods, and all methods on a model with state relations, step at most the
+output interval, and the relations are checked at INTERIOR points of each step's dense output
+too: a relation that changes twice within one step (a bouncing ball's height going up and
+down again, a narrow pulse) would otherwise go unseen.
 
 Method choice (`method=None`, or 'auto'): DOPRI5 when numba is installed and the model has a
 native form of at most NATIVE_AUTO_MAX_LINES lines (numba's compile time grows faster than
@@ -219,13 +221,17 @@ def _method(method) -> str:
                      f"{', '.join(METHODS + (DEFAULT_METHOD,))}")
 
 
-def max_step(opts) -> float:
-    """The longest step of the explicit methods: the output interval, with room for its
-    rounding (a segment of one interval between two samples is one step, not one and a
-    sliver). Their step can grow tenfold at once where the error estimate vanishes (a free
-    flight is a parabola), far past a relation that changes twice; the implicit methods grow
-    theirs gradually and keep their long steps on stiff models."""
-    return opts["interval"] * (1 + 1e-6) if opts["method"] in EXPLICIT else math.inf
+def max_step(opts, state_relations=()) -> float:
+    """The longest step: the output interval, with room for its rounding (a segment of one
+    interval between two samples is one step, not one and a sliver). The explicit methods'
+    step can grow tenfold at once where the error estimate vanishes (a free flight is a
+    parabola), far past a relation that changes twice; the implicit methods' steps grow to
+    the whole run there (Radau stepped over three flights of a bouncing ball), so they get
+    the bound too when the model has state relations (`state_relations`), and keep their
+    long steps on stiff models without. The relations are checked at INTERIOR points of each
+    step too (events.py): a relation true for over a quarter of a step is seen."""
+    bounded = opts["method"] in EXPLICIT or bool(state_relations)
+    return opts["interval"] * (1 + 1e-6) if bounded else math.inf
 
 
 def output_times(start: float, stop: float, interval: float) -> np.ndarray:
@@ -264,6 +270,7 @@ class Integration:
         self.stats = stats
         self.progress = Progress(opts["start"], opts["stop"], progress)
         self.output_wall = 0.0
+        events.zeno_interval, events.zeno_stop = opts["interval"], opts["stop"]
 
     def run(self, x0, times) -> np.ndarray:
         # column-major: each variable's trajectory is contiguous (fast to fill and to read)
@@ -389,10 +396,15 @@ class Integration:
         (k, (t, x) of the first state event or None)."""
         ev, nt = self.events, len(times)
         t, x, dense = solver.t, solver.y, None
-        crossed = ev.crossed(t, x)
-        if crossed:
+        crossed, b = ev.crossed(t, x), t
+        if ev.state_relations and t > a:  # a relation that changed and back inside the step
             dense = solver.dense_output()
-            t = ev.locate(dense, a, t, crossed)
+            inside, b_inside = ev.crossed_inside(dense, a, t)
+            if inside:
+                crossed, b = inside, b_inside
+        if crossed:
+            dense = dense or solver.dense_output()
+            t = ev.locate(dense, a, b, crossed)
             x = dense(t)
         if k < nt and times[k] <= t:
             j = int(np.searchsorted(times, t, side="right"))
@@ -415,7 +427,7 @@ class Integration:
         return NativeSolver(self.opts["native"], self.events, t0, x0, t_bound, tol,
                             tol * np.asarray(self.c.state_nominals), first_step,
                             stiff_check=True, eps=self.crossing_eps,
-                            max_step=max_step(self.opts))
+                            max_step=max_step(self.opts, self.events.state_relations))
 
     def solver(self, t0, x0, t_bound, first_step=None):
         """The native solver, or one of scipy's OdeSolvers."""
@@ -429,7 +441,7 @@ class Integration:
         method = self.opts["method"]
         tol = self.opts["tolerance"]
         kwargs = dict(rtol=tol, atol=tol * np.asarray(self.c.state_nominals),
-                      max_step=max_step(self.opts))
+                      max_step=max_step(self.opts, self.events.state_relations))
         if first_step:
             kwargs["first_step"] = first_step
         if method in STIFF and self.c.has_jacobian:
