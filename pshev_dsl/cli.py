@@ -11,7 +11,7 @@ import pkgutil
 import sys
 import time
 
-from pshev_dsl.diagnostics import PshevError, UsageError
+from pshev_dsl.diagnostics import PshevError, SimulationError, UsageError
 
 
 class _Parser(argparse.ArgumentParser):
@@ -126,14 +126,17 @@ def cmd_simulate(args) -> int:
     compiled = model.compiled(use_cache=not args.no_cache)
     t_compile = time.perf_counter() - t0
     progress = None if not args.quiet else False
-    res = model.simulate(start=args.start, stop=args.stop, interval=args.interval,
-                         tolerance=args.tolerance, method=args.method, params=params or None,
-                         progress=progress, event_points=args.event_points)
-    if args.out:
-        res.to_csv(args.out, args.vars)
-        print(f"wrote {args.out} ({len(res.time)} points)", file=sys.stderr)
-    else:
-        res.to_csv(sys.stdout, args.vars)
+    try:
+        res = model.simulate(start=args.start, stop=args.stop, interval=args.interval,
+                             tolerance=args.tolerance, method=args.method,
+                             params=params or None, progress=progress,
+                             event_points=args.event_points)
+    except SimulationError as err:  # the rows up to the failure, marked partial
+        partial = getattr(err, "partial", None)
+        if partial is not None:
+            _write(partial, args, " (partial: the run failed, see the error below)")
+        raise
+    _write(res, args, "")
     if args.stats:
         print(f"compile: {t_compile:.3f} s ({compiled.name})", file=sys.stderr)
         for line in res.stats.lines():
@@ -142,6 +145,15 @@ def cmd_simulate(args) -> int:
         for note in res.stats.notes:
             print(f"note: {note}", file=sys.stderr)
     return 0
+
+
+def _write(res, args, what: str) -> None:
+    """The result as CSV to --out (with a line saying so) or to stdout."""
+    if args.out:
+        res.to_csv(args.out, args.vars)
+        print(f"wrote {args.out} ({len(res.time)} points){what}", file=sys.stderr)
+    else:
+        res.to_csv(sys.stdout, args.vars)
 
 
 def _param(text: str):

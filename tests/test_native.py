@@ -295,13 +295,18 @@ def test_output_interval_bounds_the_step():
 
 def test_stiff_model_runs_and_notes_the_stiffness():
     """x' = -L (x - cos t), x(0) = 0: x = L (L cos t + sin t - L e^(-L t))/(L^2 + 1);
-    DOPRI5 within 1e-5 of it, with a note recommending LSODA."""
-    res = simulate(NATIVE, "Stiff")
+    DOPRI5 within 1e-5 of it, with a note recommending LSODA; method auto switches to LSODA
+    (tests/test_numbers_stiff.py) and is within 1e-5 too."""
+    res = simulate(NATIVE, "Stiff", method="DOPRI5")
     L, t = 1e5, res.time
     exact = L * (L * np.cos(t) + np.sin(t) - L * np.exp(-L * t)) / (L * L + 1)
     assert res.stats.method == "DOPRI5"
     np.testing.assert_allclose(res["x"], exact, atol=1e-5)
     assert any("stiffness" in n and "LSODA" in n for n in res.stats.notes), res.stats.notes
+    res = simulate(NATIVE, "Stiff")
+    assert res.stats.method == "LSODA"
+    assert any("switched to LSODA" in n for n in res.stats.notes), res.stats.notes
+    np.testing.assert_allclose(res["x"], exact, atol=1e-5)
 
 
 # 6. sampled models ------------------------------------------------------------------------

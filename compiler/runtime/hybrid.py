@@ -549,6 +549,7 @@ class HybridIntegration(Integration):
             record(ev.fns["outputs"], times[k:k + 1], (x,), values, k)
             self.output_wall += _time.perf_counter() - t0
             k += 1
+            self.filled = max(self.filled, k)
         if before is not None:
             ev.event_rows.append((t, before, ev.fns["outputs"](t, x)))
         return k

@@ -31,6 +31,7 @@ class Stats:
     init_residual_calls: int = 0
     wall: dict = field(default_factory=dict)  # phase -> seconds
     notes: list = field(default_factory=list)  # what the runtime noticed (stiffness, ...)
+    partial: bool = False  # the run failed: the result holds the rows before the failure
 
     def lines(self) -> list[str]:
         out = [f"method: {self.method}", f"steps: {self.steps}",

@@ -58,6 +58,14 @@ MAX_INIT_EVENT_ITERATIONS = 20
 MIN_VECTOR_OUTPUTS = 8  # fewer buffered output points are evaluated one by one
 
 
+class StiffSwitch(Exception):
+    """Method auto ran DOPRI5 and it detected stiffness at time `t`: run again implicitly."""
+
+    def __init__(self, t: float):
+        super().__init__(t)
+        self.t = t
+
+
 def simulate(compiled, start=None, stop=None, interval=None, tolerance=None, method=None,
              params=None, progress=None, event_points=False) -> Result:
     """Simulate a CompiledModel; arguments left None come from its experiment annotation.
@@ -66,22 +74,35 @@ def simulate(compiled, start=None, stop=None, interval=None, tolerance=None, met
     is tolerance times each state's nominal value). `params` maps parameter names to values.
     `progress`: None (a bar on a terminal stderr for runs over ~1 s), False, or True.
     `event_points`: also record each event as two rows at its time (before and after).
+    When method auto's DOPRI5 detects stiffness (its answer could then be off by far more
+    than the tolerance: Robertson's y1 by 5e-4 at 1e-6), the run is repeated with
+    FALLBACK_METHOD and the generated Jacobian, with a note. A SimulationError of the run
+    carries the rows computed before it as `.partial` (a Result whose stats say partial).
     """
-    wall = {}
-    t_all = _time.perf_counter()
     opts = _options(compiled, start, stop, interval, tolerance, method)
     if compiled.event_features:
         raise UsageError(f"model '{compiled.name}' uses {', '.join(compiled.event_features)}; "
                          "the runtime does not execute these hybrid features yet")
+    from compiler.codegen.cache import take_notes
+
+    notes: list = take_notes()  # a cache entry compiled again, and why
+    try:
+        return _simulate(compiled, opts, params, progress, event_points, notes)
+    except StiffSwitch as stiff:
+        notes.append(f"method auto switched to {FALLBACK_METHOD}: {NATIVE} detected "
+                     f"stiffness at time {stiff.t:.6g} (its step was limited by stability, "
+                     f"not accuracy), and the run was repeated with {FALLBACK_METHOD} and "
+                     "the generated Jacobian")
+        opts["method"] = FALLBACK_METHOD
+        return _simulate(compiled, opts, params, progress, event_points, notes)
+
+
+def _simulate(compiled, opts, params, progress, event_points, notes) -> Result:
+    wall = {}
+    t_all = _time.perf_counter()
     t = _time.perf_counter()
     knowns = _knowns(compiled, params)
-    hybrid = compiled.event_layout is not None
-    if hybrid:  # discrete variables, when-clauses, samples: compiler/runtime/hybrid.py
-        from compiler.runtime.hybrid import Hybrid, HybridIntegration
-        events = Hybrid(compiled, knowns)
-        events.record_events = bool(event_points)
-    else:
-        events = Events(compiled, knowns)
+    events, hybrid = _events(compiled, knowns, event_points)
     wall["parameters"] = _time.perf_counter() - t
     t = _time.perf_counter()
     if hybrid:
@@ -91,21 +112,27 @@ def simulate(compiled, start=None, stop=None, interval=None, tolerance=None, met
     wall["initialization"] = _time.perf_counter() - t
     times = output_times(opts["start"], opts["stop"], opts["interval"])
     t = _time.perf_counter()
+    opts["native"] = native_functions(compiled, opts, notes)
     from compiler.codegen.cache import take_notes
 
-    notes: list = take_notes()  # a cache entry compiled again, and why
-    opts["native"] = native_functions(compiled, opts, notes)
     notes += [n for n in take_notes() if n not in notes]
     wall["native load"] = _time.perf_counter() - t
     stats = Stats(method=opts["method"], output_points=len(times), notes=notes, **init_stats)
-    integration = (HybridIntegration if hybrid else Integration)(compiled, events, opts, stats,
-                                                                 progress)
+    integration = (_hybrid_integration() if hybrid else Integration)(compiled, events, opts,
+                                                                     stats, progress)
     if compiled.n_states and not opts["native"]:  # scipy's import (~0.3 s cold): a phase
         t = _time.perf_counter()
         import scipy.integrate  # noqa: F401
         wall["scipy import"] = _time.perf_counter() - t
     t = _time.perf_counter()
-    values = integration.run(x0, times)
+    parameters = dict(zip(compiled.parameter_names, knowns))
+    names = events.output_names if hybrid else compiled.output_names
+    try:
+        values = integration.run(x0, times)
+    except SimulationError as e:
+        e.partial = integration.partial(times, Result, names, stats, parameters,
+                                        output_columns(compiled, names))
+        raise
     if hybrid:
         times, values = integration.rows(times, values)
     wall["integration"] = _time.perf_counter() - t - integration.output_wall
@@ -113,9 +140,24 @@ def simulate(compiled, start=None, stop=None, interval=None, tolerance=None, met
     wall["total"] = _time.perf_counter() - t_all
     stats.wall = wall
     stats.state_events, stats.time_events = events.state_events, events.time_events
-    parameters = dict(zip(compiled.parameter_names, knowns))
-    names = events.output_names if hybrid else compiled.output_names
     return Result(times, names, values, stats, parameters, output_columns(compiled, names))
+
+
+def _events(compiled, knowns, event_points):
+    """(the relation bookkeeping of the run, hybrid?)."""
+    if compiled.event_layout is None:
+        return Events(compiled, knowns), False
+    from compiler.runtime.hybrid import Hybrid  # discrete variables, when-clauses, samples
+
+    events = Hybrid(compiled, knowns)
+    events.record_events = bool(event_points)
+    return events, True
+
+
+def _hybrid_integration():
+    from compiler.runtime.hybrid import HybridIntegration
+
+    return HybridIntegration
 
 
 def native_functions(compiled, opts, notes):
@@ -207,8 +249,9 @@ def _options(compiled, start, stop, interval, tolerance, method) -> dict:
     tolerance = float(e_tol if tolerance is None else tolerance)
     if not 0 < tolerance < 1:
         raise UsageError(f"the tolerance must be between 0 and 1, not {tolerance:g}")
+    method = _method(method)
     return dict(start=start, stop=stop, interval=interval, tolerance=tolerance,
-                method=_method(method))
+                method=method, auto=method == DEFAULT_METHOD)
 
 
 def _method(method) -> str:
@@ -277,6 +320,7 @@ class Integration:
         extra = len(getattr(self.events, "output_names", self.c.output_names)) - \
             len(self.c.output_names)
         values = np.empty((len(times), self.c.n_output_values + extra), order="F")
+        self.values, self.filled = values, 0  # rows [0, filled) are evaluated (see partial)
         self.buffer = []
         if self.opts.get("native"):
             self.native_out = np.empty((len(times), self.c.n_states))
@@ -290,6 +334,20 @@ class Integration:
         finally:
             self.progress.close()
         return values
+
+    def partial(self, times, result, names, stats, parameters, columns):
+        """The Result of the rows recorded before a failure (evaluating what is buffered
+        where the model still can be), with a note in its stats that it is partial."""
+        try:
+            self.flush(self.values)
+        except (SimulationError, ArithmeticError, ValueError):
+            self.buffer = []
+        n = self.filled
+        stats.partial = True
+        stats.notes.append(f"the result is partial: the run failed after time "
+                           f"{times[n - 1] if n else times[0]:.10g} ({n} of {len(times)} "
+                           "output points)")
+        return result(times[:n], names, self.values[:n], stats, parameters, columns)
 
     def output(self, times, states, values, k) -> None:
         """Output points are buffered per segment: its relations hold for all of them."""
@@ -316,6 +374,7 @@ class Integration:
                        k + j)
         else:
             record(self.events.fns["outputs"], times, states, values, k)
+        self.filled = max(self.filled, k + len(times))
         self.output_wall += _time.perf_counter() - t0
 
     def without_states(self, times, values) -> None:
@@ -384,7 +443,10 @@ class Integration:
         return k, solver.t, np.array(solver.y, dtype=float), False
 
     def note_stiffness(self, solver) -> None:
-        """Once per run (the check goes off for the rest of the solver's life)."""
+        """Under method auto: run again with FALLBACK_METHOD (StiffSwitch); else a note, once
+        per run (the check goes off for the rest of the solver's life)."""
+        if self.opts.get("auto"):
+            raise StiffSwitch(solver.t)
         solver.stiff_check = 0
         if not any("stiffness" in n for n in self.stats.notes):
             self.stats.notes.append(f"DOPRI5 detected stiffness at time {solver.t:.6g} (its "
