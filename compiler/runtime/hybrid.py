@@ -67,6 +67,22 @@ def _getter(slots):
     return itemgetter(*slots)
 
 
+class Acts:
+    """The reinit requests (the last value per state) and action messages (each once) of the
+    passes of one event iteration step."""
+
+    def __init__(self):
+        self.reinit, self.messages = {}, []
+
+    def add(self, requests, messages) -> None:
+        for i, value in requests:
+            self.reinit[i] = value
+        self.messages += [k for k in messages if k not in self.messages]
+
+    def result(self):
+        return list(self.reinit.items()), self.messages
+
+
 class Hybrid(Events):
     """The knowns vector with its discrete part, the event iteration and the sample clocks."""
 
@@ -171,15 +187,19 @@ class Hybrid(Events):
 
     def consistent(self, t, x, time_event: bool):
         """Step 2: the discrete values consistent with the relations, pre held.
-        Returns (reinit requests, action messages, iterations used)."""
-        d, seen = self.knowns, {}
+        Returns (reinit requests, action messages, iterations used). The requests and
+        actions of every pass in which a branch fired count: a branch that changes a discrete
+        variable of its own condition (`when V >= Vmax then reinit(V, 0); Vmax = pre(Vmax) +
+        0.25;`) no longer fires in the next pass, but it fired in this event."""
+        d, seen, acts = self.knowns, {}, Acts()
         for it in range(MAX_ITERATIONS):
             changes, r, m = self.one_pass(t, x, time_event)
+            acts.add(r, m)
             if not changes or (self.acyclic and self.sensitive.isdisjoint(
                     s for s in changes if s not in self.relation_set)):
-                return r, m, it + 1  # (a pass in sorted order feeds nothing back: done)
+                return (*acts.result(), it + 1)  # (a pass in sorted order feeds nothing back)
             if self.acyclic and not self.initializing and self.quiet(t, x, time_event):
-                return r, m, it + 1
+                return (*acts.result(), it + 1)
             self.track(changes)
             state = self._hybrid_of(d)
             if state in seen:  # the fixed-point iteration cycles: search the configurations
@@ -306,9 +326,7 @@ class Hybrid(Events):
                               "equations may contradict each other, e.g. b = not pre(b))")
 
     def _relation_text(self, name) -> str:
-        texts = getattr(self.layout, "relation_texts", ())
-        k = self.c.relation_names.index(name)
-        return texts[k] if k < len(texts) else "a relation"
+        return self.relation_text(self.c.relation_names.index(name))
 
     def actions(self, t, numbers) -> None:
         L = self.layout
@@ -333,14 +351,19 @@ class Hybrid(Events):
     def crossed(self, t, x) -> list:
         """State relations whose value at the step end differs from the frozen one by more
         than rounding noise (|g| > CROSSING_EPS); checks the assert() equations otherwise."""
-        ks = []
-        if self.state_relations:
-            g, frozen, tests = self.fns["crossings"](t, x), self.values(), self.tests
-            ks = [k for k in self.state_relations
-                  if tests[k](g[k]) != frozen[k] and abs(g[k]) > CROSSING_EPS]
+        ks = self.changed(t, x)
         if not ks and self._checks:
             self.check(t, x)
         return ks
+
+    def changed(self, t, x) -> list:
+        """State relations whose value at (t, x) differs from the frozen one by more than
+        rounding noise (|g| > CROSSING_EPS)."""
+        if not self.state_relations:
+            return []
+        g, frozen, tests = self.fns["crossings"](t, x), self.values(), self.tests
+        return [k for k in self.state_relations
+                if tests[k](g[k]) != frozen[k] and abs(g[k]) > CROSSING_EPS]
 
     # initialization ----------------------------------------------------------------------
     def initial(self, compiled, t0: float):
@@ -526,6 +549,7 @@ class HybridIntegration(Integration):
             record(ev.fns["outputs"], times[k:k + 1], (x,), values, k)
             self.output_wall += _time.perf_counter() - t0
             k += 1
+            self.filled = max(self.filled, k)
         if before is not None:
             ev.event_rows.append((t, before, ev.fns["outputs"](t, x)))
         return k
@@ -621,7 +645,8 @@ class HybridIntegration(Integration):
         method, tol = self.opts["method"], self.opts["tolerance"]
         nominals = set(self.c.state_nominals)
         kwargs = dict(rtol=tol, atol=tol * nominals.pop() if len(nominals) == 1 else
-                      tol * np.asarray(self.c.state_nominals), max_step=max_step(self.opts))
+                      tol * np.asarray(self.c.state_nominals),
+                      max_step=max_step(self.opts, self.events.state_relations))
         if first_step:
             kwargs["first_step"] = first_step
         if method in ("BDF", "Radau", "LSODA") and self.c.has_jacobian:

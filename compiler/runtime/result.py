@@ -31,6 +31,7 @@ class Stats:
     init_residual_calls: int = 0
     wall: dict = field(default_factory=dict)  # phase -> seconds
     notes: list = field(default_factory=list)  # what the runtime noticed (stiffness, ...)
+    partial: bool = False  # the run failed: the result holds the rows before the failure
 
     def lines(self) -> list[str]:
         out = [f"method: {self.method}", f"steps: {self.steps}",
@@ -91,12 +92,20 @@ class Result:
         return tuple(n for n in self.names if n in chosen)
 
     def to_csv(self, path, patterns=None) -> None:
-        """Write "time" and the selected variables, one row per output point."""
+        """Write "time" and the selected variables, one row per output point, to a path or
+        an open text file."""
         names = self.select(patterns)
         cols = [self._index[n] for n in names]
         data = np.column_stack([self.time, self.values[:, cols]]) if cols else self.time[:, None]
         header = ",".join('"' + n.replace('"', '""') + '"' for n in ("time", *names))
+        if hasattr(path, "write"):  # an open text file (the CLI's stdout)
+            _write_rows(path, header, data)
+            return
         with open(path, "w", encoding="utf-8", newline="") as f:
-            f.write(header + "\n")
-            for row in data.tolist():
-                f.write(",".join(map(repr, row)) + "\n")
+            _write_rows(f, header, data)
+
+
+def _write_rows(f, header: str, data) -> None:
+    f.write(header + "\n")
+    for row in data.tolist():
+        f.write(",".join(map(repr, row)) + "\n")
