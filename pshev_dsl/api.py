@@ -97,7 +97,7 @@ class Model:
 
     def simulate(self, **options):
         """Simulate; options as `compiler.runtime.simulate` (start, stop, interval, tolerance,
-        method, params, progress)."""
+        method, params, progress, event_points, strict_init)."""
         from compiler.runtime import simulate
         return simulate(self.compiled(), **options)
 

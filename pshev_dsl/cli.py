@@ -43,6 +43,14 @@ def _simulate_options(p):
     p.add_argument("--event-points", action="store_true",
                    help="also record each event instant (a row before and a row after it)")
     p.add_argument("--no-cache", action="store_true", help="recompile even if cached")
+    _strict_init(p)
+
+
+def _strict_init(p):
+    p.add_argument("--strict-init", action="store_true",
+                   help="refuse under- or over-determined initial conditions (by default the "
+                        "start values of free states fill them, and redundant ones are "
+                        "checked, with a note: docs/initialization.md)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -51,6 +59,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("check", help="parse and analyse models; report problems")
     p.add_argument("files", nargs="+")
     p.add_argument("--model", help="check only this class")
+    _strict_init(p)
     p = sub.add_parser("flatten", help="print the flat model")
     _add_target(p)
     p = sub.add_parser("simulate", help="simulate a model and write the result")
@@ -100,9 +109,12 @@ def cmd_check(args) -> int:
                 m = api.load(file, name)
                 causal, dae = m.causal(), m.dae()
                 start = dae.experiment.start_time
-                m.simulate(start=start, stop=start, progress=False)  # the initial problem
+                res = m.simulate(start=start, stop=start, progress=False,  # the initial problem
+                                 strict_init=args.strict_init)
                 print(f"{file}: {m.qualname}: ok ({len(dae.equations)} equations, "
                       f"{len(causal.states)} states, consistent initial values)")
+                for note in res.stats.notes:
+                    print(f"  note: {note}")
             except PshevError as err:
                 print(err.render(), file=sys.stderr)
                 status = 2
@@ -128,7 +140,8 @@ def cmd_simulate(args) -> int:
     progress = None if not args.quiet else False
     res = model.simulate(start=args.start, stop=args.stop, interval=args.interval,
                          tolerance=args.tolerance, method=args.method, params=params or None,
-                         progress=progress, event_points=args.event_points)
+                         progress=progress, event_points=args.event_points,
+                         strict_init=args.strict_init)
     if args.out:
         res.to_csv(args.out, args.vars)
         print(f"wrote {args.out} ({len(res.time)} points)", file=sys.stderr)

@@ -284,20 +284,22 @@ def test_nonlinear_initial_equation_is_solved_by_newton():
 def test_under_specified_initialization_names_the_free_state():
     model = forced_oscillator([eq(S("x") - 1, "x = 1")])
     with pytest.raises(InitializationError, match="under-specified.* of v$"):
-        run(model)
+        run(model, strict_init=True)  # by default v = start (tests/test_init_tools.py)
 
 
 def test_over_specified_initialization_names_the_extra_equation():
     model = forced_oscillator([eq(S("x") - 1, "x = 1"), eq(S("v"), "v = 0"),
                                eq(D("x"), "der(x) = 0")])
     with pytest.raises(InitializationError, match="over-specified.*'der\\(x\\) = 0'"):
-        run(model)
+        run(model, strict_init=True)  # by default checked numerically
 
 
 def test_a_state_fixed_twice_is_reported_with_both_equations():
     model = forced_oscillator([eq(S("x") - 1, "x = 1"), eq(S("x") - 2, "x = 2"),
                                eq(S("v"), "v = 0")])
     with pytest.raises(InitializationError, match="'x = 1' and 'x = 2'.* of x"):
+        run(model, strict_init=True)
+    with pytest.raises(InitializationError, match="inconsistent: 'x = 2' does not hold"):
         run(model)
 
 

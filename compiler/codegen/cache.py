@@ -138,6 +138,7 @@ def canonical_text(causal) -> str:
         out.append(repr(getattr(e, "span", None)))  # messages quote the file it came from
     out.append("|starts")
     _canon(causal.state_starts, out)
+    out.append(repr(tuple(getattr(causal, "state_init", ()))))
     dae = causal.dae
     out.append("|vars")
     for v in dae.variables:

@@ -64,6 +64,8 @@ class CompiledModel:
     init_spans: tuple = ()  # (file, line, col) | None per initial equation
     init_dependencies: tuple = ()  # per initial equation: state indices it depends on
     init_direct: tuple = ()  # ((equation index, state index), ...) fixed directly
+    init_discrete: tuple = ()  # per initial equation: discrete variables it reads (names)
+    state_init: tuple = ()  # per state: (has an explicit start, stateSelect)
     jac_rows: tuple = ()
     jac_cols: tuple = ()
     jac_constant: bool = False  # entries depend only on the knowns

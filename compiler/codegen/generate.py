@@ -145,14 +145,18 @@ class Generator:
         eqs = tuple(self.causal.initial_equations)
         residuals = [syms(e.residual) for e in eqs]
         deps = self.state_dependencies()
+        ddeps = self.dependencies({v.name for v in self.dae.variables if v.kind == "discrete"},
+                                  [*prog.bind_steps, *prog.steps])
         state_index = {s: i for i, s in enumerate(prog.states)}
-        dependencies, direct, direct_values = [], [], []
+        dependencies, direct, direct_values, discrete = [], [], [], []
         for k, r in enumerate(residuals):
             names = names_in(r)
-            dep = set()
+            dep, ddep = set(), set()
             for n in names:
                 dep |= deps.get(n, set())
+                ddep |= ddeps.get(n, set())
             dependencies.append(tuple(sorted(dep)))
+            discrete.append(tuple(sorted(ddep)))
             value = self.direct_value(r, names, state_index)
             if value is not None:
                 direct.append((k, state_index[value[0]]))
@@ -161,7 +165,8 @@ class Generator:
         spans = tuple((e.span.file, e.span.line, e.span.col) if getattr(e, "span", None)
                       else None for e in eqs)
         return dict(residuals=residuals, dependencies=tuple(dependencies), direct=tuple(direct),
-                    direct_values=direct_values, texts=texts, spans=spans)
+                    direct_values=direct_values, texts=texts, spans=spans,
+                    discrete=tuple(discrete))
 
     def direct_value(self, r, names, state_index):
         """(state, value expr) if `r` is linear in exactly one state and nothing else varies."""
@@ -178,9 +183,15 @@ class Generator:
         return s, (sym - r if coeff == 1 else sym - r / coeff)
 
     def state_dependencies(self) -> dict:
-        prog = self.prog
-        deps = {s: {i} for i, s in enumerate(prog.states)}
-        for item in prog.steps:
+        deps = {s: {i} for i, s in enumerate(self.prog.states)}
+        return self.dependencies(deps, self.prog.steps)
+
+    @staticmethod
+    def dependencies(seeds, items) -> dict:
+        """Name -> the seeds it depends on through `items`; `seeds` is a mapping name ->
+        set of labels, or a set of names (each its own label)."""
+        deps = dict(seeds) if isinstance(seeds, dict) else {n: {n} for n in seeds}
+        for item in items:
             d = set()
             for n in uses(item):
                 d |= deps.get(n, set())
@@ -478,6 +489,7 @@ class Generator:
                           if "initial()" in discrete else -1),
             init_texts=init["texts"], init_spans=init["spans"],
             init_dependencies=init["dependencies"], init_direct=init["direct"],
+            init_discrete=init["discrete"], state_init=tuple(self.causal.state_init),
             jac_rows=tuple(i for i, _, _ in entries), jac_cols=tuple(j for _, j, _ in entries),
             jac_constant=has_jac and not any(names_in(e) - prog.constants for _, _, e in entries),
             has_jacobian=has_jac,

@@ -87,6 +87,7 @@ class Hybrid(Events):
         self.record_events = False
         self.history: list = []
         self.initializing = False
+        self.strict_init = False  # simulate(strict_init=...): see compiler/runtime/initialization.py
         self.jumped = False
         self.sensitive = frozenset(L.sensitive)
         self.pre_readers = frozenset(L.pre_readers)
@@ -350,7 +351,7 @@ class Hybrid(Events):
         self.history = []
         for _ in range(MAX_INIT_ITERATIONS):
             self.refresh()
-            x0, stats = initialize(compiled, self.fns, t0)
+            x0, stats = initialize(compiled, self.fns, t0, self.strict_init, discrete=self)
             self.capture(t0, x0)
             before = [d[s] for s in self.layout.bound_slots]
             self.initializing = True

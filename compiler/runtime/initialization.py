@@ -1,11 +1,17 @@
-"""Consistent initial values: the states that satisfy the initial equations at the start time.
+"""Consistent initial values: the states (and discrete values) that satisfy the initial equations.
 
-The unknowns are the states; every other variable is computed from them by the blocks. An
-initial equation of the form ``x - <knowns> = 0`` fixes its state directly. The remaining
-equations and states must match one to one (structurally, by the states each equation depends
-on through the blocks); then a damped Newton iteration with a finite-difference Jacobian
-solves them, starting from the start values. Mismatches and failures are InitializationErrors
-that name the states or the equations.
+The unknowns are the states, and the discrete variables that initial equations or an `initial
+algorithm` set (count = integer(...), T0 = time); every other variable is computed from them
+by the blocks. An initial equation of the form ``x - <knowns> = 0`` fixes its state directly.
+The remaining equations are matched to the free states (structurally, by the states each
+equation depends on through the blocks), then to the discrete variables they read. As the
+tools do (OpenModelica, Dymola), an under-determined problem is completed with ``state =
+start`` for the states no matching can determine (those with an explicit start attribute and
+the higher stateSelect first), with a note; equations left over (a consistent over-determined
+problem, such as fixed speeds on both sides of an ideal gear) are checked at the solution,
+with a note, and are an error naming them when they do not hold. `strict` keeps both as
+errors. The states are solved by a damped Newton iteration with a finite-difference Jacobian
+from the start values; discrete values by a secant step per equation, in turns with it.
 """
 from __future__ import annotations
 
@@ -20,15 +26,26 @@ STEP_TOL = 1e-11  # relative Newton step that counts as converged
 SINGULAR = 1e-12  # ratio of extreme singular values below which the system is singular
 MIN_VECTOR_COLUMNS = 8  # from this many free states the Jacobian is built with numpy at once
 VECTOR_BUDGET = 2_000_000  # output values per vectorised evaluation (bounds the memory)
+REDUNDANT_TOL = 1e-8  # a left-over equation holds when |residual| <= this times its scale
+DISCRETE_TOL = 1e-12  # a discrete initial equation holds when |residual| <= this (scaled)
+MAX_SWEEPS = 20  # turns of discrete solve and Newton before giving up
+SELECT_RANK = {"never": 0, "avoid": 1, "default": 2, "prefer": 3, "always": 4}
 
 
 class Initializer:
-    def __init__(self, compiled, fns, t0: float):
+    def __init__(self, compiled, fns, t0: float, strict: bool = False, discrete=None):
         self.c = compiled
-        self.fns = fns
+        self._fns = fns
         self.t0 = t0
+        self.strict = strict
+        self.discrete = discrete  # the hybrid runtime: knowns, layout.pre_pairs, rebind(), fns
         self.iterations = 0
         self.residual_calls = 0
+        self.notes: list = []
+
+    @property
+    def fns(self) -> dict:
+        return self.discrete.fns if self.discrete is not None else self._fns
 
     # messages ----------------------------------------------------------------------------
     def eq(self, k: int) -> str:
@@ -45,38 +62,88 @@ class Initializer:
     def states(self, idx) -> str:
         return ", ".join(self.c.state_names[i] for i in idx)
 
+    def column_name(self, col) -> str:
+        return self.c.state_names[col] if isinstance(col, int) else col[1]
+
     # the problem -------------------------------------------------------------------------
     def run(self) -> np.ndarray:
         c = self.c
         x = np.array(self.fns["starts"](), dtype=float)
-        fixed = self.apply_direct(x)
+        fixed, repeated = self.apply_direct(x)
         direct_eqs = {e for e, _ in c.init_direct}
         rest = [k for k in range(len(c.init_texts)) if k not in direct_eqs]
         free = [i for i in range(c.n_states) if i not in fixed]
-        self.check_structure(rest, free, fixed)
-        if free:
-            x = self.newton(x, rest, free)
+        match = self.plan(rest, free, fixed, repeated)
+        x = self.solve(x, match)
+        self.check_redundant(x, match, fixed, repeated + [k for k in rest if k not in match])
         return x
 
-    def apply_direct(self, x) -> dict:
+    def apply_direct(self, x) -> tuple[dict, list]:
+        """Fix the states of `x - <knowns> = 0` equations; (state -> equation, equations
+        that fix an already fixed state: checked later, or an error when strict)."""
         fixed: dict = {}
+        repeated = []
         values = self.fns["init_direct"](self.t0)
         for (k, i), value in zip(self.c.init_direct, values):
             if i in fixed:
-                raise InitializationError(
-                    f"the initial conditions are over-specified: both '{self.eq(fixed[i])}' "
-                    f"and '{self.eq(k)}' fix the start value of {self.c.state_names[i]}",
-                    self.span(k))
+                if self.strict:
+                    raise InitializationError(
+                        f"the initial conditions are over-specified: both '{self.eq(fixed[i])}' "
+                        f"and '{self.eq(k)}' fix the start value of {self.c.state_names[i]}",
+                        self.span(k))
+                repeated.append(k)
+                continue
             fixed[i] = k
             x[i] = value
-        return fixed
+        return fixed, repeated
 
-    def check_structure(self, rest, free, fixed) -> None:
+    def plan(self, rest, free, fixed, repeated) -> dict:
+        """Equation -> unknown (a free state index, or ('d', name) for a discrete variable);
+        completes an under-determined problem with start values (or refuses, when strict)."""
         free_set = set(free)
         adj = {k: [i for i in self.c.init_dependencies[k] if i in free_set] for k in rest}
         match = _max_matching(rest, adj)
-        undetermined = [i for i in free if i not in match.values()]
+        if len(match) == len(rest) == len(free):
+            self.blocks = _block_triangular(rest, adj, match)
+            return match
+        match = self.priority_matching(rest, free, adj)
+        undetermined = [i for i in free if i not in set(match.values())]
         extra = [k for k in rest if k not in match]
+        if self.strict:
+            self.refuse(undetermined, extra)
+        if undetermined:
+            self.note_filled(undetermined)
+        states = {k: i for k, i in match.items() if isinstance(i, int)}
+        self.blocks = _block_triangular(list(states), adj, states)
+        return match
+
+    def priority_matching(self, rest, free, adj) -> dict:
+        """A maximum matching that leaves unmatched the states best filled with their start
+        (explicit start, then higher stateSelect, then declaration order): columns are
+        matched by augmenting paths in the opposite order, states before discrete variables
+        (a greedy choice on the transversal matroid, so optimal)."""
+        names = self.c.discrete_names
+        discrete = getattr(self.c, "init_discrete", ()) or ((),) * len(self.c.init_texts)
+        dcols = sorted({("d", n) for k in rest for n in discrete[k] if n in names},
+                       key=lambda col: names.index(col[1]))
+        rows_of: dict = {col: [] for col in [*free, *dcols]}
+        for k in rest:
+            for col in [*adj[k], *(("d", n) for n in discrete[k] if n in names)]:
+                rows_of[col].append(k)
+        owner: dict = {}  # equation -> column
+        match: dict = {}  # column -> equation
+        for col in sorted(free, key=self.fill_preference) + dcols:
+            _augment(col, rows_of, owner, match)
+        return owner
+
+    def fill_preference(self, i: int) -> tuple:
+        """Sort key: lower means rather computed than set to its start."""
+        info = self.c.state_init[i] if i < len(getattr(self.c, "state_init", ())) \
+            else (False, "default")
+        return (bool(info[0]), SELECT_RANK.get(info[1], 2), -i)
+
+    def refuse(self, undetermined, extra) -> None:
+        """Today's errors, kept for --strict-init."""
         if undetermined:
             raise InitializationError(
                 "the initial conditions are under-specified: nothing determines the start "
@@ -92,7 +159,111 @@ class Initializer:
                 f"equation{'s' * (len(extra) > 1)} too many: "
                 + "; ".join(f"'{self.eq(k)}'" for k in extra),
                 self.span(extra[0]), (what,))
-        self.blocks = _block_triangular(rest, adj, match)
+
+    def note_filled(self, undetermined) -> None:
+        starts = self.fns["starts"]()
+        given = getattr(self.c, "state_init", ())
+        parts = []
+        for i in undetermined:
+            default = i < len(given) and not given[i][0]
+            parts.append(f"{self.c.state_names[i]} = {float(starts[i]):.6g}"
+                         + (" (no start given: the default)" if default else ""))
+        self.notes.append(
+            "the initial conditions are under-specified; as OpenModelica and Dymola do, the "
+            f"start value{'s' * (len(parts) > 1)} of the state{'s' * (len(parts) > 1)} "
+            f"{', '.join(parts)} {'are' if len(parts) > 1 else 'is'} used (set `fixed = true` "
+            "to make this explicit, or use --strict-init to refuse)")
+
+    # solving -----------------------------------------------------------------------------
+    def solve(self, x, match) -> np.ndarray:
+        """Discrete unknowns (secant steps) and states (Newton) in turns until both hold."""
+        rows = [k for k, col in match.items() if isinstance(col, int)]
+        free = [match[k] for k in rows]
+        discrete = [(k, col[1]) for k, col in match.items() if not isinstance(col, int)]
+        if discrete and self.discrete is None:
+            raise InitializationError(  # a compiler invariant: discrete => hybrid runtime
+                "initial equations set discrete variables, but the model has no hybrid part")
+        for sweep in range(MAX_SWEEPS):
+            moved = self.solve_discrete(x, discrete)
+            if sweep and not moved:
+                return x
+            if free:
+                x = self.newton(x, rows, free)
+            if not discrete:
+                return x
+        self.fail(x, self.residuals(x, [k for k, _ in discrete]), [k for k, _ in discrete],
+                  f"the discrete and continuous initial values do not settle in {MAX_SWEEPS} "
+                  "turns")
+
+    def solve_discrete(self, x, pairs) -> bool:
+        """Gauss-Seidel over the equations that set discrete variables (in equation order, as
+        an initial algorithm runs), a secant step each; True if a value moved."""
+        moved = False
+        for _ in range(MAX_ITER):
+            stepped = False
+            for k, name in pairs:
+                r = self.residuals(x, [k])[0]
+                slot = self.slot(name)
+                value = self.discrete.knowns[slot]
+                if abs(r) <= DISCRETE_TOL * max(1.0, abs(value)):
+                    continue
+                self.set_discrete(slot, value + 1.0)
+                slope = self.residuals(x, [k])[0] - r
+                if not (math.isfinite(slope) and slope != 0.0):
+                    self.set_discrete(slot, value)
+                    self.fail(x, np.array([r]), [k], f"the equation does not depend on {name}")
+                self.set_discrete(slot, value - r / slope)
+                stepped = moved = True
+            if not stepped:
+                return moved
+        r = self.residuals(x, [k for k, _ in pairs])
+        self.fail(x, r, [k for k, _ in pairs], "the discrete initial equations do not settle")
+
+    def slot(self, name: str) -> int:
+        return len(self.c.parameter_names) + self.c.discrete_names.index(name)
+
+    def set_discrete(self, slot: int, value: float) -> None:
+        """A discrete value, and its pre value (when-clauses are inactive at initialization,
+        so v = pre(v)); then the continuous functions are bound to it."""
+        d = self.discrete.knowns
+        d[slot] = float(value)
+        for p, v in self.discrete.layout.pre_pairs:
+            if v == slot:
+                d[p] = d[slot]
+        self.discrete.rebind()
+
+    def check_redundant(self, x, match, fixed, extra) -> None:
+        """Equations no unknown was left for must hold at the solution (within a tolerance
+        scaled by the values of the states they involve)."""
+        if not extra:
+            return
+        r = self.residuals(x, extra)
+        deps = self.c.init_dependencies
+        bad = [j for j, k in enumerate(extra) if not abs(r[j]) <= REDUNDANT_TOL * max(
+            [1.0] + [abs(x[i]) for i in deps[k]] + [self.c.state_nominals[i] for i in deps[k]])]
+        if bad:
+            self.inconsistent(x, [extra[j] for j in bad], [r[j] for j in bad], match, fixed)
+        self.notes.append(
+            f"the initial conditions are over-determined but consistent: "
+            + "; ".join(f"'{self.eq(k)}' (residual {r[j]:.2g})" for j, k in enumerate(extra))
+            + " also hold at the initial point")
+
+    def inconsistent(self, x, eqs, res, match, fixed):
+        by_state = {**{i: k for i, k in fixed.items()},
+                    **{col: k for k, col in match.items() if isinstance(col, int)}}
+        others = sorted({by_state[i] for k in eqs for i in self.c.init_dependencies[k]
+                         if i in by_state} - set(eqs))
+        involved = sorted({i for k in eqs for i in self.c.init_dependencies[k]})
+        raise InitializationError(
+            "the initial conditions are inconsistent: "
+            + "; ".join(f"'{self.eq(k)}' does not hold (residual {r:.6g})"
+                        for k, r in zip(eqs, res))
+            + (" when " + " and ".join(f"'{self.eq(k)}'" for k in others) + " hold"
+               if others else ""),
+            self.span(eqs[0]),
+            (("at the initial point " + ", ".join(f"{self.c.state_names[i]} = {x[i]:.6g}"
+                                                  for i in involved),) if involved else ())
+            + ("remove one of these conditions or make them agree",))
 
     # Newton ------------------------------------------------------------------------------
     def residuals(self, x, rest) -> np.ndarray:
@@ -333,8 +504,12 @@ def _augment(root, adj, owner, match) -> bool:
     return False
 
 
-def initialize(compiled, fns, t0: float) -> tuple[np.ndarray, dict]:
-    """Consistent initial states at t0 and statistics (iterations, residual calls)."""
-    init = Initializer(compiled, fns, t0)
+def initialize(compiled, fns, t0: float, strict: bool = False,
+               discrete=None) -> tuple[np.ndarray, dict]:
+    """Consistent initial states at t0 and statistics (iterations, residual calls, and the
+    notes under 'init_notes'). `strict`: an under- or over-determined initial problem is an
+    error. `discrete`: the hybrid runtime, whose discrete values initial equations may set."""
+    init = Initializer(compiled, fns, t0, strict, discrete)
     x = init.run()
-    return x, {"init_iterations": init.iterations, "init_residual_calls": init.residual_calls}
+    return x, {"init_iterations": init.iterations, "init_residual_calls": init.residual_calls,
+               "init_notes": init.notes}

@@ -57,13 +57,15 @@ MIN_VECTOR_OUTPUTS = 8  # fewer buffered output points are evaluated one by one
 
 
 def simulate(compiled, start=None, stop=None, interval=None, tolerance=None, method=None,
-             params=None, progress=None, event_points=False) -> Result:
+             params=None, progress=None, event_points=False, strict_init=False) -> Result:
     """Simulate a CompiledModel; arguments left None come from its experiment annotation.
 
     interval defaults to (stop - start)/500, tolerance to 1e-6 (relative; absolute tolerance
     is tolerance times each state's nominal value). `params` maps parameter names to values.
     `progress`: None (a bar on a terminal stderr for runs over ~1 s), False, or True.
     `event_points`: also record each event as two rows at its time (before and after).
+    `strict_init`: an under- or over-determined initial problem is an error (by default it
+    is completed with start values, or checked, with a note: compiler/runtime/initialization.py).
     """
     wall = {}
     t_all = _time.perf_counter()
@@ -82,14 +84,16 @@ def simulate(compiled, start=None, stop=None, interval=None, tolerance=None, met
         events = Events(compiled, knowns)
     wall["parameters"] = _time.perf_counter() - t
     t = _time.perf_counter()
+    events.strict_init = bool(strict_init)
     if hybrid:
         x0, init_stats = events.initial(compiled, opts["start"])
     else:
         x0, init_stats = initial_state(compiled, events, opts["start"])
+    init_notes = init_stats.pop("init_notes", [])
     wall["initialization"] = _time.perf_counter() - t
     times = output_times(opts["start"], opts["stop"], opts["interval"])
     t = _time.perf_counter()
-    notes: list = []
+    notes: list = list(init_notes)
     opts["native"] = native_functions(compiled, opts, notes)
     wall["native load"] = _time.perf_counter() - t
     stats = Stats(method=opts["method"], output_points=len(times), notes=notes, **init_stats)
@@ -174,7 +178,8 @@ def initial_state(compiled, events: Events, t0: float):
     """Consistent initial states with the relations settled (event iteration at t0)."""
     events.set_initial(True)
     for _ in range(MAX_INIT_EVENT_ITERATIONS):
-        x0, init_stats = initialize(compiled, events.fns, t0)
+        x0, init_stats = initialize(compiled, events.fns, t0,
+                                    getattr(events, "strict_init", False))
         if not events.set_values(events.evaluate(t0, x0)):
             break
     else:

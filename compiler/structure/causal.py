@@ -83,6 +83,7 @@ class CausalModel:
     aliases: tuple = ()  # tuple[(Symbol, Expr), ...] eliminated variable := expr
     initial_equations: tuple = ()  # tuple[DaeEquation, ...]
     state_starts: tuple = ()  # tuple[number | Expr, ...] same order as states
+    state_init: tuple = ()  # per state: (has an explicit start, stateSelect) (initial.py)
     differentiated_equations: tuple = ()  # DaeEquations added by index reduction (for flatten -v)
     dummy_derivatives: tuple = ()  # symbols turned algebraic by the dummy-derivative method
     time: sympy.Symbol = TIME

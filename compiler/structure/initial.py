@@ -1,4 +1,5 @@
-"""The initial problem's equations: the user's `initial equation`s and `v = start` for fixed starts.
+"""The initial problem's equations (the user's `initial equation`s and `v = start` for fixed
+starts) and what the runtime needs to complete it (which states carry a start, their stateSelect).
 
 Alias-eliminated variables appear through their alias: their fixed starts were merged into the
 representative (one equation per alias class), and user initial equations are substituted.
@@ -36,3 +37,14 @@ def start_of(system: System, sym):
     """The start value (number or parameter expression) of a symbol; 0.0 when it has none."""
     var = system.attributes.get(sym)
     return var.start if var is not None and var.start is not None else 0.0
+
+
+def state_init(system: System, states) -> tuple:
+    """Per state: (whether it has an explicit start, its stateSelect). The runtime fills an
+    under-determined initial problem with the starts of states, these first."""
+    out = []
+    for s in states:
+        var = system.attributes.get(s)
+        out.append((var is not None and var.start is not None,
+                    var.state_select if var is not None else "default"))
+    return tuple(out)
