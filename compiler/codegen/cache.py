@@ -139,6 +139,10 @@ def canonical_text(causal) -> str:
     out.append("|starts")
     _canon(causal.state_starts, out)
     out.append(repr(tuple(getattr(causal, "state_init", ()))))
+    out.append(repr(tuple(getattr(causal, "start_selects", ()))))
+    for e in getattr(causal, "start_equations", ()):
+        _canon(e.residual, out)
+        out.append(repr(getattr(e, "text", "")))
     dae = causal.dae
     out.append("|vars")
     for v in dae.variables:

@@ -66,6 +66,9 @@ class CompiledModel:
     init_direct: tuple = ()  # ((equation index, state index), ...) fixed directly
     init_discrete: tuple = ()  # per initial equation: discrete variables it reads (names)
     state_init: tuple = ()  # per state: (has an explicit start, stateSelect)
+    init_optional: tuple = ()  # ((equation index, stateSelect), ...): the trailing initial
+    #                            equations `v = start` that may complete an under-determined
+    #                            problem (differentiated variables that are not states)
     jac_rows: tuple = ()
     jac_cols: tuple = ()
     jac_constant: bool = False  # entries depend only on the knowns

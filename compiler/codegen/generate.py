@@ -142,7 +142,8 @@ class Generator:
     def initial(self, outputs):
         """Residuals, direct fixes and state dependencies of the initial equations."""
         prog, syms = self.prog, self.low.syms
-        eqs = tuple(self.causal.initial_equations)
+        optional = tuple(getattr(self.causal, "start_equations", ()))
+        eqs = tuple(self.causal.initial_equations) + optional
         residuals = [syms(e.residual) for e in eqs]
         deps = self.state_dependencies()
         ddeps = self.dependencies({v.name for v in self.dae.variables if v.kind == "discrete"},
@@ -166,7 +167,9 @@ class Generator:
                       else None for e in eqs)
         return dict(residuals=residuals, dependencies=tuple(dependencies), direct=tuple(direct),
                     direct_values=direct_values, texts=texts, spans=spans,
-                    discrete=tuple(discrete))
+                    discrete=tuple(discrete),
+                    optional=tuple(zip(range(len(eqs) - len(optional), len(eqs)),
+                                       getattr(self.causal, "start_selects", ()))))
 
     def direct_value(self, r, names, state_index):
         """(state, value expr) if `r` is linear in exactly one state and nothing else varies."""
@@ -490,6 +493,7 @@ class Generator:
             init_texts=init["texts"], init_spans=init["spans"],
             init_dependencies=init["dependencies"], init_direct=init["direct"],
             init_discrete=init["discrete"], state_init=tuple(self.causal.state_init),
+            init_optional=init["optional"],
             jac_rows=tuple(i for i, _, _ in entries), jac_cols=tuple(j for _, j, _ in entries),
             jac_constant=has_jac and not any(names_in(e) - prog.constants for _, _, e in entries),
             has_jacobian=has_jac,

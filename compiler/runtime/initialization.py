@@ -62,29 +62,36 @@ class Initializer:
     def states(self, idx) -> str:
         return ", ".join(self.c.state_names[i] for i in idx)
 
-    def column_name(self, col) -> str:
-        return self.c.state_names[col] if isinstance(col, int) else col[1]
+    def row_text(self, row) -> str:
+        """An initial equation's text, or 'x = start (start value)' for a state's start row."""
+        if isinstance(row, tuple):
+            i = row[1]
+            return f"{self.c.state_names[i]} = {float(self.fns['starts']()[i]):.6g} (start value)"
+        return self.eq(row)
 
     # the problem -------------------------------------------------------------------------
     def run(self) -> np.ndarray:
         c = self.c
         x = np.array(self.fns["starts"](), dtype=float)
-        fixed, repeated = self.apply_direct(x)
+        required = len(c.init_texts) - len(getattr(c, "init_optional", ()))
+        fixed, repeated = self.apply_direct(x, required)
         direct_eqs = {e for e, _ in c.init_direct}
-        rest = [k for k in range(len(c.init_texts)) if k not in direct_eqs]
+        rest = [k for k in range(required) if k not in direct_eqs]
         free = [i for i in range(c.n_states) if i not in fixed]
-        match = self.plan(rest, free, fixed, repeated)
-        x = self.solve(x, match)
+        match = self.plan(rest, free)
+        x = self.solve(x, match, fixed)
         self.check_redundant(x, match, fixed, repeated + [k for k in rest if k not in match])
         return x
 
-    def apply_direct(self, x) -> tuple[dict, list]:
+    def apply_direct(self, x, required: int) -> tuple[dict, list]:
         """Fix the states of `x - <knowns> = 0` equations; (state -> equation, equations
         that fix an already fixed state: checked later, or an error when strict)."""
         fixed: dict = {}
         repeated = []
         values = self.fns["init_direct"](self.t0)
         for (k, i), value in zip(self.c.init_direct, values):
+            if k >= required:
+                continue
             if i in fixed:
                 if self.strict:
                     raise InitializationError(
@@ -97,50 +104,58 @@ class Initializer:
             x[i] = value
         return fixed, repeated
 
-    def plan(self, rest, free, fixed, repeated) -> dict:
-        """Equation -> unknown (a free state index, or ('d', name) for a discrete variable);
-        completes an under-determined problem with start values (or refuses, when strict)."""
+    def plan(self, rest, free) -> dict:
+        """Row -> unknown. Rows: initial equations (indices), start candidates (optional
+        equation indices, ('s', i) for a state's own start); unknowns: free states (indices)
+        and discrete variables (('d', name)). Completes an under-determined problem with
+        start values (or refuses, when strict)."""
         free_set = set(free)
-        adj = {k: [i for i in self.c.init_dependencies[k] if i in free_set] for k in rest}
-        match = _max_matching(rest, adj)
-        if len(match) == len(rest) == len(free):
-            self.blocks = _block_triangular(rest, adj, match)
+        self.adj = {k: [i for i in self.c.init_dependencies[k] if i in free_set]
+                    for k in range(len(self.c.init_texts))}
+        match = _max_matching(rest, self.adj)
+        if len(match) == len(rest) == len(free):  # the usual square problem
+            self.blocks = _block_triangular(rest, self.adj, match)
             return match
-        match = self.priority_matching(rest, free, adj)
-        undetermined = [i for i in free if i not in set(match.values())]
-        extra = [k for k in rest if k not in match]
         if self.strict:
-            self.refuse(undetermined, extra)
-        if undetermined:
-            self.note_filled(undetermined)
-        states = {k: i for k, i in match.items() if isinstance(i, int)}
-        self.blocks = _block_triangular(list(states), adj, states)
+            match = self.matching(rest, [], free)
+            self.refuse([i for i in free if i not in set(match.values())],
+                        [k for k in rest if k not in match])
+        else:
+            match = self.matching(rest, self.candidates(free), free)
+            self.note_filled([r for r in match if r not in set(rest)])
+        eqs = {k: i for k, i in match.items() if isinstance(k, int) and isinstance(i, int)}
+        self.blocks = _block_triangular(list(eqs), self.adj, eqs)
         return match
 
-    def priority_matching(self, rest, free, adj) -> dict:
-        """A maximum matching that leaves unmatched the states best filled with their start
-        (explicit start, then higher stateSelect, then declaration order): columns are
-        matched by augmenting paths in the opposite order, states before discrete variables
-        (a greedy choice on the transversal matroid, so optimal)."""
+    def candidates(self, free) -> list:
+        """Start rows in the order they are tried: states with an explicit start, then
+        differentiated variables with one that are not states, then states without
+        (their default start); within each, the higher stateSelect first."""
+        given = getattr(self.c, "state_init", ())
+        rows = []
+        for i in free:
+            has, select = given[i] if i < len(given) else (False, "default")
+            rows.append(((0 if has else 2, -SELECT_RANK.get(select, 2), i), ("s", i)))
+        for k, select in getattr(self.c, "init_optional", ()):
+            rows.append(((1, -SELECT_RANK.get(select, 2), k), k))
+        return [row for _, row in sorted(rows)]
+
+    def matching(self, rest, candidates, free) -> dict:
+        """A maximum matching grown row by row with augmenting paths, so rows tried earlier
+        stay matched (the greedy choice on a transversal matroid, hence the best by the
+        order): the initial equations first, then the start candidates."""
         names = self.c.discrete_names
         discrete = getattr(self.c, "init_discrete", ()) or ((),) * len(self.c.init_texts)
-        dcols = sorted({("d", n) for k in rest for n in discrete[k] if n in names},
-                       key=lambda col: names.index(col[1]))
-        rows_of: dict = {col: [] for col in [*free, *dcols]}
-        for k in rest:
-            for col in [*adj[k], *(("d", n) for n in discrete[k] if n in names)]:
-                rows_of[col].append(k)
-        owner: dict = {}  # equation -> column
-        match: dict = {}  # column -> equation
-        for col in sorted(free, key=self.fill_preference) + dcols:
-            _augment(col, rows_of, owner, match)
-        return owner
-
-    def fill_preference(self, i: int) -> tuple:
-        """Sort key: lower means rather computed than set to its start."""
-        info = self.c.state_init[i] if i < len(getattr(self.c, "state_init", ())) \
-            else (False, "default")
-        return (bool(info[0]), SELECT_RANK.get(info[1], 2), -i)
+        free_set = set(free)
+        adj = {k: self.adj[k] + [("d", n) for n in discrete[k] if n in names] for k in rest}
+        for row in candidates:
+            adj[row] = [row[1]] if isinstance(row, tuple) else \
+                [i for i in self.adj[row] if i in free_set]
+        owner: dict = {}  # unknown -> row
+        match: dict = {}  # row -> unknown
+        for row in [*rest, *candidates]:
+            _augment(row, adj, owner, match)
+        return match
 
     def refuse(self, undetermined, extra) -> None:
         """Today's errors, kept for --strict-init."""
@@ -160,24 +175,34 @@ class Initializer:
                 + "; ".join(f"'{self.eq(k)}'" for k in extra),
                 self.span(extra[0]), (what,))
 
-    def note_filled(self, undetermined) -> None:
+    def note_filled(self, rows) -> None:
+        if not rows:
+            return
         starts = self.fns["starts"]()
         given = getattr(self.c, "state_init", ())
         parts = []
-        for i in undetermined:
+        for row in rows:
+            if not isinstance(row, tuple):
+                parts.append(self.eq(row).replace(" (start value)", "")
+                             + " (the start of a variable that is not a state)")
+                continue
+            i = row[1]
             default = i < len(given) and not given[i][0]
             parts.append(f"{self.c.state_names[i]} = {float(starts[i]):.6g}"
                          + (" (no start given: the default)" if default else ""))
         self.notes.append(
-            "the initial conditions are under-specified; as OpenModelica and Dymola do, the "
-            f"start value{'s' * (len(parts) > 1)} of the state{'s' * (len(parts) > 1)} "
-            f"{', '.join(parts)} {'are' if len(parts) > 1 else 'is'} used (set `fixed = true` "
-            "to make this explicit, or use --strict-init to refuse)")
+            "the initial conditions are under-specified; as OpenModelica and Dymola do, start "
+            f"values complete them: {', '.join(parts)} (set `fixed = true` to make this "
+            "explicit, or use --strict-init to refuse)")
 
     # solving -----------------------------------------------------------------------------
-    def solve(self, x, match) -> np.ndarray:
-        """Discrete unknowns (secant steps) and states (Newton) in turns until both hold."""
-        rows = [k for k, col in match.items() if isinstance(col, int)]
+    def solve(self, x, match, fixed) -> np.ndarray:
+        """Discrete unknowns (secant steps) and states (Newton) in turns until both hold;
+        a state matched to its own start row keeps its start."""
+        for row, i in match.items():
+            if isinstance(row, tuple):
+                fixed[i] = row
+        rows = [k for k, col in match.items() if isinstance(col, int) and isinstance(k, int)]
         free = [match[k] for k in rows]
         discrete = [(k, col[1]) for k, col in match.items() if not isinstance(col, int)]
         if discrete and self.discrete is None:
@@ -252,14 +277,14 @@ class Initializer:
         by_state = {**{i: k for i, k in fixed.items()},
                     **{col: k for k, col in match.items() if isinstance(col, int)}}
         others = sorted({by_state[i] for k in eqs for i in self.c.init_dependencies[k]
-                         if i in by_state} - set(eqs))
+                         if i in by_state} - set(eqs), key=repr)
         involved = sorted({i for k in eqs for i in self.c.init_dependencies[k]})
         raise InitializationError(
             "the initial conditions are inconsistent: "
             + "; ".join(f"'{self.eq(k)}' does not hold (residual {r:.6g})"
                         for k, r in zip(eqs, res))
-            + (" when " + " and ".join(f"'{self.eq(k)}'" for k in others) + " hold"
-               if others else ""),
+            + (" when " + " and ".join(f"'{self.row_text(k)}'" for k in others)
+               + (" hold" if len(others) > 1 else " holds") if others else ""),
             self.span(eqs[0]),
             (("at the initial point " + ", ".join(f"{self.c.state_names[i]} = {x[i]:.6g}"
                                                   for i in involved),) if involved else ())

@@ -17,7 +17,7 @@ from compiler.structure.alias import eliminate_aliases
 from compiler.structure.blt import sort_blocks
 from compiler.structure.causal import CausalModel
 from compiler.structure.dummy import StateSelection, select_states
-from compiler.structure.initial import initial_equations, start_of, state_init
+from compiler.structure.initial import initial_equations, start_equations, start_of, state_init
 from compiler.structure.matching import check_balance, perfect_matching
 from compiler.structure.pantelides import reduce_index
 from compiler.structure.system import System
@@ -51,12 +51,14 @@ def causal_model(dae: DAE) -> CausalModel:
     check_balance(aliases.system, (len(dae.equations), len(dae.of_kind("continuous"))))
     reduced = reduce_index(aliases.system)
     selection = select_states(reduced, dae)
+    starts, selects = start_equations(reduced, selection.states)
     return CausalModel(
         name=dae.name, dae=dae, states=selection.states, derivatives=selection.derivatives,
         blocks=causal_blocks(reduced, selection), aliases=aliases.aliases,
         initial_equations=initial_equations(dae, aliases, aliases.system),
         state_starts=tuple(start_of(reduced, s) for s in selection.states),
         state_init=state_init(reduced, selection.states),
+        start_equations=starts, start_selects=selects,
         differentiated_equations=reduced.equations[len(aliases.system.equations):],
         dummy_derivatives=selection.dummies, time=dae.time, dummy_choices=selection.choices)
 

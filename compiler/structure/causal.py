@@ -84,6 +84,9 @@ class CausalModel:
     initial_equations: tuple = ()  # tuple[DaeEquation, ...]
     state_starts: tuple = ()  # tuple[number | Expr, ...] same order as states
     state_init: tuple = ()  # per state: (has an explicit start, stateSelect) (initial.py)
+    start_equations: tuple = ()  # `v = start` of differentiated non-states (initial.py):
+    #                              optional, to complete an under-determined initial problem
+    start_selects: tuple = ()  # stateSelect of each start equation's variable
     differentiated_equations: tuple = ()  # DaeEquations added by index reduction (for flatten -v)
     dummy_derivatives: tuple = ()  # symbols turned algebraic by the dummy-derivative method
     time: sympy.Symbol = TIME

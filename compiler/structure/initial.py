@@ -48,3 +48,22 @@ def state_init(system: System, states) -> tuple:
         out.append((var is not None and var.start is not None,
                     var.state_select if var is not None else "default"))
     return tuple(out)
+
+
+def start_equations(system: System, states) -> tuple:
+    """Candidates that may complete an under-determined initial problem besides the states'
+    own starts: `v = start` for each differentiated variable with an explicit start, no
+    fixed, that state selection made algebraic (a tool that selected it would use its
+    start). Returns (equations, their stateSelect)."""
+    chosen = set(states)
+    eqs, selects = [], []
+    for v in system.variables:
+        var = system.attributes.get(v)
+        if v in chosen or v not in system.derivative or var is None:
+            continue
+        if var.start is None or var.fixed:
+            continue
+        text = f"{var.name} = {var.start} (start value)"
+        eqs.append(DaeEquation(v - sympy.sympify(var.start), text, var.span))
+        selects.append(var.state_select)
+    return tuple(eqs), tuple(selects)
