@@ -205,7 +205,17 @@ def _number(x):
 
 
 def _residual(eq):
-    return sympy.sympify(eq.lhs - eq.rhs)
+    return sympy.sympify(_as_number(eq.lhs) - _as_number(eq.rhs))
+
+
+def _as_number(e):
+    """A Boolean value as 1/0, as discrete Booleans are stored, so that a Boolean equation
+    (an initial equation `b = true`) has a residual; other expressions unchanged."""
+    if e is sympy.true or e is sympy.false:
+        return sympy.Integer(int(bool(e)))
+    if isinstance(e, sympy.logic.boolalg.Boolean) and not isinstance(e, sympy.Symbol):
+        return sympy.Piecewise((1, e), (0, True))
+    return e
 
 
 def _discrete_target(eq, kinds, in_when=frozenset()):

@@ -104,8 +104,9 @@ LEVER = dict(i1=-3.179, i2=2.342, J_S1=0.05, J_S2=0.07, J_C=0.02, J_R=0.05, J_E=
              c_e=618.0, d_e=10.0, c_s=2864.0, d_s=15.0, T_MG1=19.3, T_load=-80.0)
 
 
-def lever_reference(t_eval):
-    """The lever drivetrain as a 4-DOF ODE in q = (phi_R, phi_C, phi_E, phi_L).
+def lever_reference(t_eval, s0=(0.0, 0.0, 0.01, -0.02, 30.0, 20.0, 19.0, 30.5)):
+    """The lever drivetrain as a 4-DOF ODE in q = (phi_R, phi_C, phi_E, phi_L), from
+    s0 = (q, dq/dt) at t_eval[0].
 
     Node angles (S1, S2, C, R, E, L) = K q with the Willis rows for the suns; the mass matrix is
     K^T diag(J) K and the generalized forces K^T T_nodes (node torques acting on each node).
@@ -125,8 +126,7 @@ def lever_reference(t_eval):
         T_nodes = np.array([p["T_MG1"], T_MG2, -tau_e, tau_s, tau_e, -tau_s + p["T_load"]])
         return np.concatenate([s[4:], M_inv @ (K.T @ T_nodes)])
 
-    s0 = [0.0, 0.0, 0.01, -0.02, 30.0, 20.0, 19.0, 30.5]
-    sol = solve_ivp(rhs, (t_eval[0], t_eval[-1]), s0, t_eval=t_eval, method="DOP853",
+    sol = solve_ivp(rhs, (t_eval[0], t_eval[-1]), list(s0), t_eval=t_eval, method="DOP853",
                     rtol=1e-11, atol=1e-11)
     w = K @ sol.y[4:]
     return dict(zip(["mg1.w", "mg2.w", "carrierInertia.w", "ringInertia.w", "engine.w", "load.w"], w),
