@@ -67,7 +67,7 @@ class StiffSwitch(Exception):
 
 
 def simulate(compiled, start=None, stop=None, interval=None, tolerance=None, method=None,
-             params=None, progress=None, event_points=False) -> Result:
+             params=None, progress=None, event_points=False, strict_init=False) -> Result:
     """Simulate a CompiledModel; arguments left None come from its experiment annotation.
 
     interval defaults to (stop - start)/500, tolerance to 1e-6 (relative; absolute tolerance
@@ -78,6 +78,8 @@ def simulate(compiled, start=None, stop=None, interval=None, tolerance=None, met
     than the tolerance: Robertson's y1 by 5e-4 at 1e-6), the run is repeated with
     FALLBACK_METHOD and the generated Jacobian, with a note. A SimulationError of the run
     carries the rows computed before it as `.partial` (a Result whose stats say partial).
+    `strict_init`: an under- or over-determined initial problem is an error (by default it
+    is completed with start values, or checked, with a note: compiler/runtime/initialization.py).
     """
     opts = _options(compiled, start, stop, interval, tolerance, method)
     if compiled.event_features:
@@ -87,17 +89,18 @@ def simulate(compiled, start=None, stop=None, interval=None, tolerance=None, met
 
     notes: list = take_notes()  # a cache entry compiled again, and why
     try:
-        return _simulate(compiled, opts, params, progress, event_points, notes)
+        return _simulate(compiled, opts, params, progress, event_points, notes, strict_init)
     except StiffSwitch as stiff:
         notes.append(f"method auto switched to {FALLBACK_METHOD}: {NATIVE} detected "
                      f"stiffness at time {stiff.t:.6g} (its step was limited by stability, "
                      f"not accuracy), and the run was repeated with {FALLBACK_METHOD} and "
                      "the generated Jacobian")
         opts["method"] = FALLBACK_METHOD
-        return _simulate(compiled, opts, params, progress, event_points, notes)
+        return _simulate(compiled, opts, params, progress, event_points, notes, strict_init)
 
 
-def _simulate(compiled, opts, params, progress, event_points, notes) -> Result:
+def _simulate(compiled, opts, params, progress, event_points, notes,
+              strict_init=False) -> Result:
     wall = {}
     t_all = _time.perf_counter()
     t = _time.perf_counter()
@@ -105,13 +108,16 @@ def _simulate(compiled, opts, params, progress, event_points, notes) -> Result:
     events, hybrid = _events(compiled, knowns, event_points)
     wall["parameters"] = _time.perf_counter() - t
     t = _time.perf_counter()
+    events.strict_init = bool(strict_init)
     if hybrid:
         x0, init_stats = events.initial(compiled, opts["start"])
     else:
         x0, init_stats = initial_state(compiled, events, opts["start"])
+    init_notes = init_stats.pop("init_notes", [])
     wall["initialization"] = _time.perf_counter() - t
     times = output_times(opts["start"], opts["stop"], opts["interval"])
     t = _time.perf_counter()
+    notes += [n for n in init_notes if n not in notes]
     opts["native"] = native_functions(compiled, opts, notes)
     from compiler.codegen.cache import take_notes
 
@@ -221,7 +227,8 @@ def initial_state(compiled, events: Events, t0: float):
     """Consistent initial states with the relations settled (event iteration at t0)."""
     events.set_initial(True)
     for _ in range(MAX_INIT_EVENT_ITERATIONS):
-        x0, init_stats = initialize(compiled, events.fns, t0)
+        x0, init_stats = initialize(compiled, events.fns, t0,
+                                    getattr(events, "strict_init", False))
         if not events.set_values(events.evaluate(t0, x0)):
             break
     else:
