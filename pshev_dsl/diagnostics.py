@@ -43,18 +43,24 @@ def register_source(path: str, text: str) -> None:
 
 
 def source_line(span: Span) -> str | None:
+    """The text of the span's line, with bytes that are not UTF-8 and control characters
+    shown as '?' (a message must print even for a binary file), or None if unknown."""
     text = _SOURCES.get(span.file)
     if text is None:
         try:
-            with open(span.file, encoding="utf-8") as f:
+            with open(span.file, encoding="utf-8", errors="replace", newline="") as f:
                 text = f.read()
-        except OSError:
+        except (OSError, ValueError):
             return None
         _SOURCES[span.file] = text
-    lines = text.splitlines()
+    lines = text.split("\n")  # as the lexer counts lines (not splitlines: \f, \v, \x85)
     if 1 <= span.line <= len(lines):
-        return lines[span.line - 1]
+        return _printable(lines[span.line - 1].rstrip("\r"))
     return None
+
+
+def _printable(line: str) -> str:
+    return "".join(c if c == "\t" or c.isprintable() else "?" for c in line)
 
 
 class PshevError(Exception):

@@ -55,13 +55,24 @@ def parse_file(path) -> ast.StoredDefinition:
     """Read and parse a file (UTF-8); a file that cannot be read is a UsageError."""
     name = str(path)
     try:
-        text = Path(path).read_text(encoding="utf-8-sig")
+        data = Path(path).read_bytes()
     except OSError as e:
         raise UsageError(f"cannot read '{name}': {e.strerror or e}") from None
+    try:
+        text = data.decode("utf-8-sig")
     except UnicodeDecodeError as e:
-        raise ParseError(f"'{name}' is not UTF-8 text ({e.reason} at byte {e.start})",
-                         Span(name, 1, 1)) from None
+        raise _not_utf8(name, data, e) from None
     return parse_text(text, name)
+
+
+def _not_utf8(name: str, data: bytes, e: UnicodeDecodeError) -> ParseError:
+    """The error for a file that is not UTF-8 text, at the line and column of the bad byte."""
+    line = data.count(b"\n", 0, e.start) + 1
+    start_of_line = data.rfind(b"\n", 0, e.start) + 1
+    col = len(data[start_of_line:e.start].decode("utf-8", errors="replace")) + 1
+    what = "binary data" if b"\0" in data[:4096] else f"byte 0x{data[e.start]:02x}"
+    return ParseError(f"{what}: a .pshev file must be UTF-8 text ({e.reason})",
+                      Span(name, line, col))
 
 
 # ------------------------------------------------------------------ the lark parser

@@ -20,7 +20,7 @@ EXPECT = re.compile(r"//\s*expect:\s*(\d+):(\d+):\s*(.*)")
 
 
 def expectation(path: Path):
-    m = EXPECT.match(path.read_text().splitlines()[0])
+    m = EXPECT.match(path.read_text(encoding="utf-8", errors="replace").splitlines()[0])
     assert m, f"{path} lacks an '// expect: LINE:COL: message' first line"
     return int(m.group(1)), int(m.group(2)), m.group(3).strip()
 

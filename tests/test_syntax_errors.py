@@ -23,7 +23,7 @@ EXPECT = re.compile(r"^// expect: (\d+):(\d+): (.+)$")
 
 
 def expectation(path: Path):
-    first = path.read_text(encoding="utf-8").splitlines()[0]
+    first = path.read_text(encoding="utf-8", errors="replace").splitlines()[0]
     m = EXPECT.match(first)
     assert m, f"{path.name}: the first line must be '// expect: LINE:COL: message'"
     return int(m.group(1)), int(m.group(2)), m.group(3).strip()
@@ -43,7 +43,7 @@ def test_syntax_error(path):
     assert (err.span.line, err.span.col) == (line, col), err.render()
     rendered = err.render().splitlines()
     assert rendered[0] == f"{display_path(str(path))}:{line}:{col}: error: {err.message}"
-    source_line = path.read_text(encoding="utf-8").splitlines()[line - 1]
+    source_line = path.read_text(encoding="utf-8", errors="replace").splitlines()[line - 1]
     assert rendered[1] == "  " + source_line
     caret = rendered[2]
     assert caret.index("^") == col + 1  # two spaces of indent, then col - 1 blanks
