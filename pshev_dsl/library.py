@@ -170,10 +170,10 @@ class Library:
 
     def _in_folder(self, folder: Path, name: str, qname: str) -> Optional[_Entry]:
         package = folder / name / PACKAGE_FILE
-        if package.is_file():
+        if _is_file(package):
             return _Entry(self._class_in(package, name, qname), folder / name)
         single = folder / (name + SUFFIX)
-        if single.is_file():
+        if _is_file(single):
             return _Entry(self._class_in(single, name, qname), None)
         return None
 
@@ -191,7 +191,7 @@ class Library:
         key = path.resolve()
         sd = self._parsed.get(key)
         if sd is None:
-            if not path.is_file():
+            if not _is_file(path):
                 raise UsageError(f"no such file: '{path}'")
             from .parser import parse_file
 
@@ -208,11 +208,19 @@ class Library:
             return []
         names = []
         for child in children:
-            if child.suffix == SUFFIX and child.name != PACKAGE_FILE and child.is_file():
+            if child.suffix == SUFFIX and child.name != PACKAGE_FILE and _is_file(child):
                 names.append(child.stem)
-            elif (child / PACKAGE_FILE).is_file():
+            elif _is_file(child / PACKAGE_FILE):
                 names.append(child.name)
         return names
+
+
+def _is_file(path: Path) -> bool:
+    """Whether `path` is a file; False for names the system cannot look up (too long, ...)."""
+    try:
+        return path.is_file()
+    except (OSError, ValueError):
+        return False
 
 
 def _nested(cls: Optional[ast.ClassDef], parts) -> Optional[ast.ClassDef]:

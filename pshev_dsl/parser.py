@@ -13,7 +13,7 @@ import dataclasses
 from dataclasses import replace
 from pathlib import Path
 
-from . import ast
+from . import ast, nesting
 from .diagnostics import ParseError, Span, UsageError, register_source
 
 _GRAMMAR_FILE = Path(__file__).with_name("grammar.lark")
@@ -44,7 +44,9 @@ def parse_text(text: str, file: str = "<string>") -> ast.StoredDefinition:
     parser = _parser()
     _TO_AST.file = file
     try:
-        return parser.parse(text)
+        stored = parser.parse(text)
+        nesting.check(stored)
+        return stored
     except _LexProblem as p:
         raise ParseError(p.message, p.span(file)) from None
     except LarkError as e:
@@ -535,8 +537,19 @@ class _Operators:
 
     def __init__(self, items, to_ast):
         self.items, self.i, self.to_ast = items, 0, to_ast
+        self.depth = 0
 
     def expression(self, level=1):
+        self.depth += 1  # `^` chains and `not not ...` recurse here, one level each
+        if self.depth > nesting.MAX_EXPRESSION:
+            self.to_ast.error(f"expressions nested more than {nesting.MAX_EXPRESSION} deep; "
+                              f"pshev supports at most {nesting.MAX_EXPRESSION} levels",
+                              self.items[self.i - 1])
+        left = self._expression(level)
+        self.depth -= 1
+        return left
+
+    def _expression(self, level):
         left = self.operand(level)
         items = self.items
         while self.i < len(items):

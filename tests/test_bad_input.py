@@ -23,3 +23,14 @@ def test_binary_file_is_located(tmp_path, capsys):
     assert head.endswith(":2:118: error: binary data: a .pshev file must be UTF-8 text "
                          "(invalid start byte)")
     assert quoted.isprintable() and caret.index("^") == 2 + 117
+
+
+def test_long_operator_chains_are_not_nesting(tmp_path):
+    """`a + b + ...` with 3000 terms (a left-deep tree) flattens without recursion."""
+    from pshev_dsl import api
+    terms = " + ".join(f"{i}*time" for i in range(3000))
+    path = tmp_path / "chain.pshev"
+    path.write_text(f"model M\n  Real y;\n  Boolean b;\nequation\n  y = {terms};\n"
+                    f"  b = {' or '.join(['time > 0.5'] * 3000)};\nend M;\n")
+    flat = api.load(str(path)).flat()
+    assert len(flat.equations) == 2

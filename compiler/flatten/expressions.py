@@ -111,7 +111,15 @@ class Evaluator:
         return _logical_not(v)
 
     def _BinaryOp(self, e, env):
-        a, b = self.ev(e.left, env), self.ev(e.right, env)
+        chain = [e]  # a left-associative chain a + b + c ..., folded without recursion
+        while isinstance(chain[-1].left, ast.BinaryOp) and chain[-1].left.op != "^":
+            chain.append(chain[-1].left)
+        value = self.ev(chain[-1].left, env)
+        for link in reversed(chain):
+            value = self._fold(link, value, self.ev(link.right, env))
+        return value
+
+    def _fold(self, e, a, b):
         try:
             return self._binary(e.op, a, b, e)
         except ValueError as err:
