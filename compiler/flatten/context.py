@@ -35,6 +35,7 @@ class Flattener:
         self.relations: dict = {}  # relational -> Relation
         self.samples: dict = {}  # (start, interval) -> Sample
         self._packages: dict = {}
+        self.inlining: list = []  # the function scopes being inlined, outermost first
 
     # ------------------------------------------------------------------ nodes
     def new_node(self, path: str, parent: Node, comp: ast.Component, lex: Scope, mod) -> Node:
@@ -48,6 +49,8 @@ class Flattener:
         if cls is not None and cls.kind in ("package", "function"):
             raise NameLookupError(f"'{comp.type_name.dotted}' is a {cls.kind}, not a type "
                                   f"for component '{comp.name}'", comp.type_name.span)
+        if cls is not None:
+            _check_not_inside_itself(parent, cls, path, comp)
         prefixes = _inherit_prefixes(parent.prefixes, comp.prefixes, tprefixes)
         own_dims = tuple(self._dim(d, env, mod, comp) for d in comp.dims)
         node = Node(path, parent, cls, builtin, merge(mod, tmod, name=comp.name), prefixes,
@@ -427,3 +430,17 @@ def _replace_end(expr, size: int):
 
 def _span(node: Node):
     return node.decl.span if node.decl is not None else None
+
+
+def _check_not_inside_itself(parent: Node, cls, path: str, comp: ast.Component) -> None:
+    """A component whose class is that of an instance containing it would nest forever."""
+    chain, node = [], parent
+    while node is not None:
+        chain.append(node)
+        if node.scope is cls:
+            inner = [f"{n.path} ({n.scope.qualname})" for n in reversed(chain[:-1])]
+            first = f"{node.path} ({cls.qualname})" if node.path else cls.qualname
+            names = " -> ".join([first, *inner, f"{path} ({cls.qualname})"])
+            raise NameLookupError(f"class '{cls.qualname}' contains itself through its "
+                                  f"components: {names}", comp.span)
+        node = node.parent

@@ -206,6 +206,24 @@ def call_user_function(ctx, call: ast.Call, env: Env, args: list, kwargs: dict):
         elif comp.prefixes.causality == "input":
             raise TypeMismatchError(f"input '{comp.name}' of '{scope.qualname}' is not given",
                                     call.span)
+    _run_body(ctx, scope, local_env, call)
+    missing = [c.name for c in outputs if c.name not in values]
+    if missing:
+        raise TypeMismatchError(f"function '{scope.qualname}' does not assign its output(s) "
+                                f"{', '.join(missing)}", call.span)
+    results = tuple(values[c.name] for c in outputs)
+    return results[0] if len(results) == 1 else results
+
+
+def _run_body(ctx, scope, local_env: Env, call: ast.Call) -> None:
+    """Run the function's algorithm, inlined; a function that is being inlined already calls
+    itself, which inlining cannot end."""
+    active = ctx.inlining
+    if scope in active:
+        cycle = " -> ".join(s.qualname for s in active[active.index(scope):] + [scope])
+        raise TypeMismatchError(f"function '{scope.qualname}' calls itself ({cycle}); pshev "
+                                "inlines functions, so recursion is not supported", call.span)
+    active.append(scope)
     ex = Executor(ctx, local_env, "function")
     ctx.evaluator.no_event += 1  # relations inside functions never generate events
     try:
@@ -215,12 +233,7 @@ def call_user_function(ctx, call: ast.Call, env: Env, args: list, kwargs: dict):
         pass
     finally:
         ctx.evaluator.no_event -= 1
-    missing = [c.name for c in outputs if c.name not in values]
-    if missing:
-        raise TypeMismatchError(f"function '{scope.qualname}' does not assign its output(s) "
-                                f"{', '.join(missing)}", call.span)
-    results = tuple(values[c.name] for c in outputs)
-    return results[0] if len(results) == 1 else results
+        active.pop()
 
 
 def _xreplace(v, table):

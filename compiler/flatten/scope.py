@@ -31,8 +31,15 @@ class Scope:
         """The scopes of the classes this class extends (resolved once)."""
         if self._bases is None:
             self._bases = []  # guards against a base name that refers back into this class
-            self._bases = [resolve_class(self, e.name) for e in self.cls.elements
-                           if isinstance(e, ast.Extends) and e.name.dotted not in BUILTIN_TYPES]
+            found = [(e, resolve_class(self, e.name)) for e in self.cls.elements
+                     if isinstance(e, ast.Extends) and e.name.dotted not in BUILTIN_TYPES]
+            for e, base in found:
+                cycle = _path_to(base, self)
+                if cycle is not None:
+                    names = " -> ".join([self.qualname] + [s.qualname for s in cycle])
+                    raise NameLookupError(f"class '{self.qualname}' extends itself: {names}",
+                                          e.span or self.cls.span)
+            self._bases = [base for _, base in found]
         return self._bases
 
     def local_class(self, name: str) -> Optional["Scope"]:
@@ -128,6 +135,20 @@ def _lookup_first(scope: Scope, name: str, global_: bool) -> Optional[Scope]:
         s = s.parent
     if library.lookup(name) is not None:
         return top_scope(library, name)
+    return None
+
+
+def _path_to(start: Scope, target: Scope) -> Optional[list]:
+    """The chain of base classes from `start` to `target` (both included), or None."""
+    stack, seen = [[start]], set()
+    while stack:
+        path = stack.pop()
+        if path[-1] is target:
+            return path
+        if id(path[-1]) in seen:
+            continue
+        seen.add(id(path[-1]))
+        stack.extend(path + [b] for b in path[-1].bases())
     return None
 
 
