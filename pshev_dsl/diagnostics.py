@@ -113,6 +113,10 @@ class TypeMismatchError(PshevError):
     """Expressions of the wrong kind (e.g. a Real where a Boolean is needed)."""
 
 
+class LimitError(PshevError):
+    """Numbers a Real cannot hold, and sizes past what pshev can build (arrays, ranges)."""
+
+
 class StructureError(PshevError):
     """Over- or under-determined or structurally singular equation systems."""
 

@@ -192,6 +192,10 @@ def _unterminated_comment(token):
     raise _LexProblem(token, "unterminated comment: this '/*' has no closing '*/'", width=2)
 
 
+def _shorten(text: str, width: int = 20) -> str:
+    return text if len(text) <= width else f"{text[:8]}...{text[-8:]} ({len(text)} digits)"
+
+
 def _token_span(file: str, tok) -> Span:
     return Span(file, tok.line, tok.column, tok.end_line, tok.end_column)
 
@@ -985,7 +989,12 @@ class _ToAst:
 
     def number(self, ch):
         text = ch[0].value
-        value = int(text) if text.isdigit() else float(text)
+        value = float(text)
+        if value == float("inf"):
+            self.error(f"the number {_shorten(text)} is too large: a Real is at most about "
+                       "1.8e308", ch[0])
+        if text.isdigit():
+            value = int(text)
         return ast.Number(value, span=_token_span(self.file, ch[0]))
 
     def string(self, ch):

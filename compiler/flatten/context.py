@@ -15,7 +15,7 @@ from pshev_dsl.diagnostics import (ArraySizeError, ModifierError, NameLookupErro
 
 from compiler.dae import TIME, Relation, Sample
 
-from .expressions import Evaluator, is_array, to_sympy_number
+from .expressions import Evaluator, check_array_size, is_array, to_sympy_number
 from .instance import Env, Node, check_mod_names, contents, element_indices, type_chain
 from .modification import EMPTY, element_of, merge
 from .scope import Scope, _lookup_first, resolve_class
@@ -53,6 +53,7 @@ class Flattener:
             _check_not_inside_itself(parent, cls, path, comp)
         prefixes = _inherit_prefixes(parent.prefixes, comp.prefixes, tprefixes)
         own_dims = tuple(self._dim(d, env, mod, comp) for d in comp.dims)
+        check_array_size(own_dims + tdims, comp.span, f"'{comp.name}'")
         node = Node(path, parent, cls, builtin, merge(mod, tmod, name=comp.name), prefixes,
                     comp, ctx=self, connector=t.connector)
         if own_dims or tdims:

@@ -13,7 +13,8 @@ import numpy as np
 import sympy
 
 from pshev_dsl import ast
-from pshev_dsl.diagnostics import ArraySizeError, NameLookupError, TypeMismatchError
+from pshev_dsl.diagnostics import (ArraySizeError, LimitError, NameLookupError,
+                                   TypeMismatchError)
 
 from compiler.dae import TIME, der_symbol, pre_symbol
 
@@ -34,6 +35,20 @@ def elementwise(f, a, b):
             raise ValueError(f"array sizes {list(a.shape)} and {list(b.shape)} differ")
         return np.vectorize(f, otypes=[object])(a, b)
     return f(a, b)
+
+
+MAX_ELEMENTS = 100_000  # per array or range: every element becomes its own sympy expression
+MAX_DIMENSIONS = 32
+
+
+def check_array_size(dims, span, what: str) -> None:
+    """An array of these dimensions is one pshev can build, else a LimitError at `span`."""
+    if len(dims) > MAX_DIMENSIONS:
+        raise LimitError(f"{what} has {len(dims)} dimensions; pshev supports at most "
+                         f"{MAX_DIMENSIONS}", span)
+    if math.prod(dims) > MAX_ELEMENTS:
+        raise LimitError(f"{what} has {math.prod(dims)} elements; pshev supports at most "
+                         f"{MAX_ELEMENTS} in one array", span)
 
 
 def to_sympy_number(value):
@@ -83,6 +98,10 @@ class Evaluator:
         start = self.ctx.structural_value(e.start, env)
         step = self.ctx.structural_value(e.step, env) if e.step is not None else 1
         stop = self.ctx.structural_value(e.stop, env)
+        if step == 0:
+            raise LimitError("the step of a range cannot be 0", e.span)
+        check_array_size((max(0, math.floor((stop - start) / step + 1e-9) + 1),), e.span,
+                         "the range")
         values = []
         v = start
         while (step > 0 and v <= stop + 1e-12) or (step < 0 and v >= stop - 1e-12):
@@ -124,6 +143,8 @@ class Evaluator:
             return self._binary(e.op, a, b, e)
         except ValueError as err:
             raise ArraySizeError(f"{err} in '{e.op}'", e.span) from None
+        except OverflowError as err:
+            raise LimitError(str(err), e.span) from None
         except TypeError as err:
             raise TypeMismatchError(f"operands of '{e.op}' do not fit: {err}", e.span) from None
 
@@ -303,6 +324,9 @@ class Evaluator:
     def _call_fill(self, e, env):
         v = self.ev(e.args[0], env)
         dims = [self.ctx.structural_int(a, env) for a in e.args[1:]]
+        if any(d < 0 for d in dims):
+            raise ArraySizeError(f"negative array size in '{e.func.dotted}'", e.span)
+        check_array_size(dims, e.span, f"the array of '{e.func.dotted}'")
         arr = np.empty(dims, dtype=object)
         arr.fill(v)
         return arr
@@ -315,7 +339,8 @@ class Evaluator:
 
     def _call_identity(self, e, env):
         n = self.ctx.structural_int(e.args[0], env)
-        arr = np.empty((n, n), dtype=object)
+        check_array_size((max(n, 0), max(n, 0)), e.span, "the array of 'identity'")
+        arr = np.empty((max(n, 0), max(n, 0)), dtype=object)
         for i in range(n):
             for j in range(n):
                 arr[i, j] = sympy.Integer(int(i == j))
@@ -401,7 +426,17 @@ def _divide(a, b):
 
 
 def _power(a, b):
+    if _is_number(a) and _is_number(b) and a != 0 and abs(a) != 1:
+        magnitude = float(b) * math.log10(abs(float(a)))  # of the result, in decades
+        if magnitude > 308:
+            raise OverflowError(f"{a}^{b} is too large: a Real is at most about 1.8e308")
+        if magnitude < -330:
+            return sympy.Float(0.0)  # below the smallest Real (and no exact 1/9^387420489)
     return a ** b
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, sympy.Number) and v.is_finite
 
 
 def _equality(op, x, y):
