@@ -34,3 +34,41 @@ def test_long_operator_chains_are_not_nesting(tmp_path):
                     f"  b = {' or '.join(['time > 0.5'] * 3000)};\nend M;\n")
     flat = api.load(str(path)).flat()
     assert len(flat.equations) == 2
+
+
+def model_file(tmp_path, text: str) -> str:
+    path = tmp_path / "m.pshev"
+    path.write_text(text)
+    return str(path)
+
+
+def test_division_by_zero_in_a_binding_names_the_parameter(tmp_path, capsys):
+    path = model_file(tmp_path, "model M\n  parameter Real a = 0;\n  parameter Real b = 1/a;\n"
+                                "  Real y;\nequation\n  y = b;\nend M;\n")
+    status, _, err = check(capsys, "check", path)
+    assert status == 2
+    assert "the binding of parameter 'b' (1/a) divides by zero with a = 0" in err
+
+
+def test_division_by_zero_in_an_equation_names_the_variable(tmp_path, capsys):
+    path = model_file(tmp_path, "model M\n  parameter Real a = 0;\n  Real y;\nequation\n"
+                                "  y = 1/a;\nend M;\n")
+    status, _, err = check(capsys, "check", path)
+    assert status == 2
+    assert "computing 'y' = 1.0/a from the parameters divides by zero with a = 0" in err
+
+
+def test_parameter_too_large_for_a_real(tmp_path, capsys):
+    path = model_file(tmp_path, "model M\n  parameter Real a = 10^200;\n  parameter Real b = a*a;"
+                                "\n  Real y;\nequation\n  y = b;\nend M;\n")
+    status, _, err = check(capsys, "check", path)
+    assert status == 2
+    assert "parameter 'b' is too large for a Real" in err
+
+
+def test_param_override_that_divides_by_zero(tmp_path, capsys):
+    first = Path(__file__).resolve().parents[1] / "examples" / "first.pshev"
+    status, _, err = check(capsys, "simulate", str(first), "--param", "motor.J=0", "--quiet",
+                           "--stop", "0.01", "--out", str(tmp_path / "o.csv"))
+    assert status == 2
+    assert "computing 1.0/motor.J from the parameters divides by zero with motor.J = 0.0" in err

@@ -27,9 +27,12 @@ from __future__ import annotations
 
 import linecache
 import marshal
+import re
 import sys
 from dataclasses import dataclass, field
 from typing import Optional
+
+from pshev_dsl.diagnostics import SimulationError
 
 _NAMESPACES: dict = {}  # key -> executed module namespace (per process)
 
@@ -108,7 +111,15 @@ class CompiledModel:
         """Parameter values in `parameter_names` order; `given[i]` overrides (None: binding)."""
         if given is None:
             given = [None] * len(self.parameter_names)
-        return self.namespace()["parameters"](given)
+        try:
+            values = self.namespace()["parameters"](given)
+        except (ArithmeticError, ValueError) as e:
+            raise _value_error(self, e) from None
+        for name, v in zip(self.parameter_names, values):
+            if isinstance(v, int) and not -_REAL_MAX <= v <= _REAL_MAX:
+                raise SimulationError(f"parameter '{name}' is too large for a Real "
+                                      f"(at most about 1.8e308)")
+        return values
 
     def bind(self, knowns: list) -> dict:
         """The model's functions for these knowns (parameters + discrete values)."""
@@ -117,7 +128,58 @@ class CompiledModel:
     def binder(self, knowns: list):
         """`bind` with the parameters of `knowns` fixed: binder(knowns) -> the functions;
         what depends on parameters only is computed once (a rebind at an event is cheap)."""
-        return self.namespace()["bind_parameters"](knowns)
+        try:
+            return self.namespace()["bind_parameters"](knowns)
+        except (ArithmeticError, ValueError) as e:
+            raise _value_error(self, e) from None
+
+
+_REAL_MAX = sys.float_info.max
+_WHAT = {ZeroDivisionError: "divides by zero", OverflowError: "gives a number too large for "
+         "a Real"}
+
+
+def _value_error(compiled: CompiledModel, e: Exception) -> Exception:
+    """A division by zero (or overflow, or math domain error) in the generated code that
+    computes the parameters, as a SimulationError naming what was being computed and the
+    parameter values it used; other exceptions are returned unchanged."""
+    frame, lineno = _generated_frame(compiled, e)
+    what = _WHAT.get(type(e)) or ("is outside the domain of a function (such as sqrt or log "
+                                  "of a negative number)" if "math domain" in str(e) else None)
+    if frame is None or what is None:
+        return e
+    line = compiled.source.splitlines()[lineno - 1]
+    names = compiled.parameter_names
+    used = [f"{names[int(i)]} = {frame.f_locals[f'p{i}']!r}"
+            for i in dict.fromkeys(re.findall(r"\bp(\d+)\b", line.split("=", 1)[-1]))
+            if f"p{i}" in frame.f_locals and int(i) < len(names)]
+    head = _what_was_computed(compiled, line)
+    values = f" with {', '.join(used)}" if used else ""
+    return SimulationError(f"{head} {what}{values}")
+
+
+def _what_was_computed(compiled: CompiledModel, line: str) -> str:
+    """A generated line `p3 = ...` (a parameter's binding) or `v0 = ...  # y` in words."""
+    names = compiled.parameter_names
+    own = re.match(r"\s*p(\d+) = ", line)
+    if own:
+        i = int(own.group(1))
+        return f"the binding of parameter '{names[i]}' ({compiled.parameter_bindings[i]})"
+    expr = re.sub(r"\bp(\d+)\b", lambda m: names[int(m.group(1))]
+                  if int(m.group(1)) < len(names) else m.group(0),
+                  line.split("=", 1)[-1].partition("#")[0].strip())
+    target = f"'{line.rpartition('#')[2].strip()}' = " if "#" in line else ""
+    return f"computing {target}{expr} from the parameters"
+
+
+def _generated_frame(compiled: CompiledModel, e: Exception):
+    """The innermost frame of the generated module in `e`'s traceback, and its line."""
+    found, tb = (None, 0), e.__traceback__
+    while tb is not None:
+        if tb.tb_frame.f_code.co_filename == compiled.filename:
+            found = (tb.tb_frame, tb.tb_lineno)
+        tb = tb.tb_next
+    return found
 
 
 def marshal_code(source: str, filename: str) -> tuple[bytes, str]:
