@@ -13,7 +13,7 @@ import dataclasses
 from dataclasses import replace
 from pathlib import Path
 
-from . import ast
+from . import ast, nesting
 from .diagnostics import ParseError, Span, UsageError, register_source
 
 _GRAMMAR_FILE = Path(__file__).with_name("grammar.lark")
@@ -44,7 +44,9 @@ def parse_text(text: str, file: str = "<string>") -> ast.StoredDefinition:
     parser = _parser()
     _TO_AST.file = file
     try:
-        return parser.parse(text)
+        stored = parser.parse(text)
+        nesting.check(stored)
+        return stored
     except _LexProblem as p:
         raise ParseError(p.message, p.span(file)) from None
     except LarkError as e:
@@ -55,13 +57,24 @@ def parse_file(path) -> ast.StoredDefinition:
     """Read and parse a file (UTF-8); a file that cannot be read is a UsageError."""
     name = str(path)
     try:
-        text = Path(path).read_text(encoding="utf-8-sig")
+        data = Path(path).read_bytes()
     except OSError as e:
         raise UsageError(f"cannot read '{name}': {e.strerror or e}") from None
+    try:
+        text = data.decode("utf-8-sig")
     except UnicodeDecodeError as e:
-        raise ParseError(f"'{name}' is not UTF-8 text ({e.reason} at byte {e.start})",
-                         Span(name, 1, 1)) from None
+        raise _not_utf8(name, data, e) from None
     return parse_text(text, name)
+
+
+def _not_utf8(name: str, data: bytes, e: UnicodeDecodeError) -> ParseError:
+    """The error for a file that is not UTF-8 text, at the line and column of the bad byte."""
+    line = data.count(b"\n", 0, e.start) + 1
+    start_of_line = data.rfind(b"\n", 0, e.start) + 1
+    col = len(data[start_of_line:e.start].decode("utf-8", errors="replace")) + 1
+    what = "binary data" if b"\0" in data[:4096] else f"byte 0x{data[e.start]:02x}"
+    return ParseError(f"{what}: a .pshev file must be UTF-8 text ({e.reason})",
+                      Span(name, line, col))
 
 
 # ------------------------------------------------------------------ the lark parser
@@ -177,6 +190,10 @@ def _reserve(token):
 
 def _unterminated_comment(token):
     raise _LexProblem(token, "unterminated comment: this '/*' has no closing '*/'", width=2)
+
+
+def _shorten(text: str, width: int = 20) -> str:
+    return text if len(text) <= width else f"{text[:8]}...{text[-8:]} ({len(text)} digits)"
 
 
 def _token_span(file: str, tok) -> Span:
@@ -524,8 +541,19 @@ class _Operators:
 
     def __init__(self, items, to_ast):
         self.items, self.i, self.to_ast = items, 0, to_ast
+        self.depth = 0
 
     def expression(self, level=1):
+        self.depth += 1  # `^` chains and `not not ...` recurse here, one level each
+        if self.depth > nesting.MAX_EXPRESSION:
+            self.to_ast.error(f"expressions nested more than {nesting.MAX_EXPRESSION} deep; "
+                              f"pshev supports at most {nesting.MAX_EXPRESSION} levels",
+                              self.items[self.i - 1])
+        left = self._expression(level)
+        self.depth -= 1
+        return left
+
+    def _expression(self, level):
         left = self.operand(level)
         items = self.items
         while self.i < len(items):
@@ -961,7 +989,12 @@ class _ToAst:
 
     def number(self, ch):
         text = ch[0].value
-        value = int(text) if text.isdigit() else float(text)
+        value = float(text)
+        if value == float("inf"):
+            self.error(f"the number {_shorten(text)} is too large: a Real is at most about "
+                       "1.8e308", ch[0])
+        if text.isdigit():
+            value = int(text)
         return ast.Number(value, span=_token_span(self.file, ch[0]))
 
     def string(self, ch):
