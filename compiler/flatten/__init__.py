@@ -90,6 +90,8 @@ def _flat_var(ctx: Flattener, node: Node, root: Node, when_targets: set):
         if isinstance(value, str) != (node.builtin == "String") or hasattr(value, "shape"):
             raise TypeMismatchError(f"the binding of '{node.path}' does not fit a scalar "
                                     f"{node.builtin}", getattr(node.mod.value.expr, "span", None))
+        ctx.check_fits(node.builtin, value, getattr(node.mod.value.expr, "span", None)
+                       or _span(node), f"'{node.path}'")
         if variability in ("parameter", "constant"):
             binding = value
         else:

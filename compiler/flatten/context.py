@@ -101,6 +101,33 @@ class Flattener:
         return n
 
     # ------------------------------------------------------------------ kinds
+    def type_of(self, v) -> str | None:
+        """'Boolean', 'Integer' or 'Real' when the flat value `v` is plainly of that type (a
+        literal, a variable, a logical expression), None when it is not plain."""
+        if v in (sympy.true, sympy.false) or isinstance(v, (sympy.logic.boolalg.BooleanFunction,
+                                                             sympy.core.relational.Relational)):
+            return "Boolean"
+        if isinstance(v, sympy.Symbol):
+            node = self.node_of.get(v)
+            return node.builtin if node is not None else None
+        if isinstance(v, sympy.Number):
+            return "Integer" if v.is_Integer else "Real"
+        return None
+
+    def check_fits(self, declared: str | None, v, span, what: str) -> None:
+        """A TypeMismatchError if a plain value `v` cannot be given to a `declared` variable."""
+        given = self.type_of(v)
+        if declared is None or given is None or given == declared or \
+                (declared == "Real" and given == "Integer"):
+            return
+        if declared == "Integer" and given == "Real" and \
+                (not isinstance(v, sympy.Number) or float(v).is_integer()):
+            return  # a Real expression may be an Integer (no type inference here)
+        shown = "" if not isinstance(v, sympy.Number) else \
+            f" ({int(v)})" if v.is_Integer else f" ({float(v)!r})"
+        raise TypeMismatchError(f"{what} is {_a(declared)} but is given {_a(given)}{shown}",
+                                span)
+
     def variability(self, node: Node) -> str:
         v = node.prefixes.variability
         if v in ("parameter", "constant"):
@@ -445,3 +472,7 @@ def _check_not_inside_itself(parent: Node, cls, path: str, comp: ast.Component) 
             raise NameLookupError(f"class '{cls.qualname}' contains itself through its "
                                   f"components: {names}", comp.span)
         node = node.parent
+
+
+def _a(type_name: str) -> str:
+    return f"an {type_name}" if type_name[0] in "AEIOU" else f"a {type_name}"

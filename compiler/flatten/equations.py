@@ -65,7 +65,20 @@ class EquationBuilder:
         lhs, rhs = self.ev(eq.lhs, env), self.ev(eq.rhs, env)
         text = source_text(eq.span)
         for l, r, suffix in _pairs(lhs, rhs, eq):
+            self._check_types(l, r, eq)
             out.append(FlatEquation(l, r, text + suffix, env.node.path, eq.span))
+
+    def _check_types(self, lhs, rhs, eq) -> None:
+        """`b = 1.5` with b a Boolean (and the like) is a type error, not an equation."""
+        ctx = self.ctx
+        left, right = ctx.type_of(lhs), ctx.type_of(rhs)
+        if isinstance(lhs, sympy.Symbol) and left is not None:
+            ctx.check_fits(left, rhs, eq.span, f"the left side '{lhs}'")
+        elif isinstance(rhs, sympy.Symbol) and right is not None:
+            ctx.check_fits(right, lhs, eq.span, f"the right side '{rhs}'")
+        elif "Boolean" in (left, right) and None not in (left, right) and left != right:
+            raise TypeMismatchError(f"the two sides of this equation have different types "
+                                    f"({left} and {right})", eq.span)
 
     def _EqConnect(self, eq, env, out, initial):
         if initial:
