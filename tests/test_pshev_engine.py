@@ -1,6 +1,8 @@
 """PSHEV.RippleEngine (seed eq 1) driven at constant crank speed: torque against an independent
-numpy evaluation of the same equations, ripple frequency, the trends of seed Figs 3-4, and the
-charge latched per cylinder at its spark (an ignition step mid-expansion, a backwards crank)."""
+numpy evaluation of the same equations, ripple frequency, the trends of seed Figs 3-4, the
+charge latched per cylinder at its spark (an ignition step mid-expansion, a backwards crank), and
+the gas exchange (manifold filling state, pressure trapped per cylinder at BDC: a throttle step
+against the analytic solution of the filling equation)."""
 from __future__ import annotations
 
 import numpy as np
@@ -18,7 +20,7 @@ ENGINE = dict(bore=0.0778, stroke=0.0788, l_rod=0.1326, eps_c=10.5, m_rec=0.40, 
               kappa=1.3, alpha_evo=130 * DEG, dalpha_evo=90 * DEG, alpha_ivo=340 * DEG,
               dalpha_ivo=40 * DEG, AFR=14.7, LHV=43e6, eta_comb=1.0, f_heat=0.4,
               w_heat=1000 * RPM, alpha_soc=-15 * DEG, dalpha_burn=50 * DEG, a_wiebe=5.0,
-              m_wiebe=2.0, tau_f0=2.5, c_p=12.0, w_f=1.0)
+              m_wiebe=2.0, tau_f0=2.5, c_p=12.0, w_f=1.0, V_man=2.5e-3, x_lam=1e-3)
 FIRING_TDC = np.array([0.0, 540.0, 180.0, 360.0]) * DEG  # cylinders 1..4, order 1-3-4-2
 
 
@@ -44,6 +46,47 @@ def combustion_pressure_rise(w, throttle, ignition, e=ENGINE):
     return (e["kappa"] - 1) * ignition * eta_heat * m_air / e["AFR"] * e["LHV"] / Vc, p_man
 
 
+def manifold_flows(w, throttle, e=ENGINE):
+    """(beta, k_w, V_man/(R*T)): throttle flow = beta*p_amb*sqrt(1 - (p_man/p_amb)^2), cylinder
+    flow = k_w*p_man, and the manifold capacity, of the filling equation."""
+    RT = e["R_gas"] * e["T_man"]
+    Vd = np.pi / 4 * e["bore"] ** 2 * e["stroke"]
+    A_th = e["A_leak"] + e["A_full"] * (1 - np.cos(np.clip(throttle, 0, 1) * np.pi / 2))
+    eta_v = e["eta_v_max"] - (e["eta_v_max"] - e["eta_v_min"]) * np.maximum(
+        1 - abs(w) / e["w_peak"], 0) ** 2
+    return 0.6847 * A_th / np.sqrt(RT), eta_v * 4 * Vd / (4 * np.pi * RT) * abs(w), e["V_man"] / RT
+
+
+def manifold_time_constant(w, throttle, e=ENGINE):
+    """tau_man of the filling equation linearised about its steady state:
+    d(m_th - m_cyl)/dp = -(beta*p/(p_amb*sqrt(1 - (p/p_amb)^2)) + k_w) = -(beta^2/k_w + k_w),
+    since beta*p_amb*sqrt(1 - (p/p_amb)^2) = k_w*p there."""
+    beta, k_w, cap = manifold_flows(w, throttle, e)
+    return cap / (k_w + beta**2 / k_w)
+
+
+def manifold_step_pressure(t, p_start, w, throttle, e=ENGINE):
+    """p_man(t) after a throttle step at t = 0 from p_start, constant speed: the filling equation
+    with p = p_amb*sin(u) is du/dt = a - b*tan(u) (a = beta/cap, b = k_w/cap), whose solution is
+    t(u) = (a*(u - u0) - b*ln((a*cos(u) - b*sin(u))/(a*cos(u0) - b*sin(u0))))/(a^2 + b^2);
+    inverted by bisection on [u0, atan(a/b)) (valid while 1 - (p/p_amb)^2 >= x_lam)."""
+    beta, k_w, cap = manifold_flows(w, throttle, e)
+    a, b = beta / cap, k_w / cap
+    u0, u_end = np.arcsin(p_start / e["p_amb"]), np.arctan(a / b)
+
+    def time_at(u):
+        ratio = (a * np.cos(u) - b * np.sin(u)) / (a * np.cos(u0) - b * np.sin(u0))
+        return (a * (u - u0) - b * np.log(ratio)) / (a**2 + b**2)
+
+    t = np.asarray(t, dtype=float)
+    lo, hi = np.full(t.shape, u0), np.full(t.shape, u_end)
+    for _ in range(100):
+        mid = 0.5 * (lo + hi)
+        later = time_at(mid) > t
+        hi, lo = np.where(later, mid, hi), np.where(later, lo, mid)
+    return e["p_amb"] * np.sin(np.where(t > 0, 0.5 * (lo + hi), u0)), time_at
+
+
 def sparked_since(theta, theta_start, e=ENGINE):
     """(4, N) booleans: cylinder i passed a spark in (theta_start, theta], turning forward."""
     spark = FIRING_TDC + e["alpha_soc"]  # crank angles of the sparks, modulo 720 deg
@@ -53,21 +96,30 @@ def sparked_since(theta, theta_start, e=ENGINE):
     return np.array(turns) > 0
 
 
-def reference_cylinders(theta, w, throttle, ignition, charged=None, e=ENGINE):
+def reference_cylinders(theta, w, throttle, ignition, charged=None, p_man=None, p_trap=None,
+                        e=ENGINE):
     """Cylinder pressures (4, N) and T_ERT(theta, w, dw/dt = 0), written independently in numpy.
 
     charged[i] (0/1, per cylinder, optionally per sample) says whether cylinder i holds the
-    charge latched at its last spark; None: all do (steady firing at this ignition)."""
+    charge latched at its last spark; None: all do (steady firing at this ignition).
+    Gas exchange (changed with the manifold filling state): p_man (per sample) is the manifold
+    pressure, which intake and the exhaust-to-intake blend follow; p_trap (4, N) the pressure
+    each cylinder trapped at its last BDC before compression, which compression, expansion and
+    the heat release (q = charged*dp_comb/p_man*p_trap) use. None: the steady state at this
+    throttle and speed, where both equal the closed form (the former quasi-steady p_man)."""
     r, l, Ap = e["stroke"] / 2, e["l_rod"], np.pi / 4 * e["bore"] ** 2
     Vd = Ap * e["stroke"]
     Vc = Vd / (e["eps_c"] - 1)
     Vmax = Vc + Vd
-    dp_comb, p_man = combustion_pressure_rise(w, throttle, ignition, e)
+    dp_comb, p_steady = combustion_pressure_rise(w, throttle, ignition, e)
+    p_man = p_steady if p_man is None else np.asarray(p_man, dtype=float)
+    p_trap = [p_man] * 4 if p_trap is None else np.asarray(p_trap, dtype=float)
     charged = np.ones(4) if charged is None else np.asarray(charged, dtype=float)
-    p_tdc = p_man * (Vmax / Vc) ** e["n_c"]
     gas = inertia_cw = xp_sq = 0.0
     pressures = []
-    for tdc, q in zip(FIRING_TDC, charged * dp_comb):
+    for tdc, fired, p_bdc in zip(FIRING_TDC, charged, p_trap):
+        q = fired * dp_comb / p_steady * p_bdc
+        p_tdc = p_bdc * (Vmax / Vc) ** e["n_c"]
         t = theta - tdc
         alpha = np.mod(t + 1.5 * np.pi, 4 * np.pi) - 1.5 * np.pi
         root = np.sqrt(l**2 - (r * np.sin(t)) ** 2)
@@ -83,7 +135,7 @@ def reference_cylinders(theta, w, throttle, ignition, charged=None, e=ENGINE):
         s_iv = smoothstep((alpha - e["alpha_ivo"]) / e["dalpha_ivo"])
         p = np.select(
             [alpha < -np.pi, alpha < 0, alpha < e["alpha_ivo"]],
-            [p_man + 0 * alpha, p_man * (Vmax / V) ** e["n_c"] + comb,
+            [p_man + 0 * alpha, p_bdc * (Vmax / V) ** e["n_c"] + comb,
              (1 - s_ev) * (p_tdc * (Vc / V) ** e["n_e"] + comb) + s_ev * e["p_exh"]],
             (1 - s_iv) * e["p_exh"] + s_iv * p_man)
         pressures.append(p)
@@ -95,9 +147,10 @@ def reference_cylinders(theta, w, throttle, ignition, charged=None, e=ENGINE):
     return np.array(pressures), gas + inertia + friction
 
 
-def reference_torque(theta, w, throttle, ignition, charged=None, e=ENGINE):
+def reference_torque(theta, w, throttle, ignition, charged=None, p_man=None, p_trap=None,
+                     e=ENGINE):
     """T_ERT(theta, w) at constant speed (see reference_cylinders)."""
-    return reference_cylinders(theta, w, throttle, ignition, charged, e)[1]
+    return reference_cylinders(theta, w, throttle, ignition, charged, p_man, p_trap, e)[1]
 
 
 def run_at_speed(rpm, throttle, ignition, revolutions, samples_per_rev=720):
@@ -283,3 +336,190 @@ def test_a_crank_turning_backwards_does_not_fire():
     expected = reference_torque(res["engine.theta"], w0, 0.24, 0.0)
     err = np.max(np.abs(res["engine.tau"] - expected))
     assert err <= 1e-9 * np.max(np.abs(expected)), err
+
+
+# --- gas exchange: manifold filling state and the pressure trapped per cylinder at BDC ---
+
+@pytest.mark.parametrize("rpm, throttle", [(200, 0.06), (800, 0.06), (1200, 0.24)])
+def test_manifold_state_stays_at_the_closed_form_at_constant_speed(rpm, throttle):
+    """Started at its steady state, the manifold state stays at the former closed form
+    p_amb/sqrt(1 + (k_w/beta)^2), and every cylinder trapped that pressure."""
+    res = run_at_speed(rpm, throttle, 1.0, revolutions=2)
+    _, p_closed = combustion_pressure_rise(rpm * RPM, throttle, 1.0)
+    for name in ["engine.p_man", "engine.p_man_ss"] + [f"engine.p_trap[{i}]" for i in range(1, 5)]:
+        err = np.max(np.abs(res[name] / p_closed - 1))
+        assert err <= 1e-9, f"{name}: relative deviation {err:.2e} from {p_closed:.1f} Pa"
+
+
+THROTTLE_STEP = """
+model EngineThrottleStep "The ripple engine at constant speed, throttle th0 -> th0 + dth at t_th"
+  parameter SI.AngularVelocity w0 = 1000*Constants.pi/30 "Crank speed";
+  parameter Real th0 = 0.06 "Throttle position before the step";
+  parameter Real dth = 0.18 "Throttle step";
+  parameter SI.Time t_th = 0.1 "Time of the throttle step";
+  parameter Real ign = 1 "Ignition (constant)";
+  parameter SI.Angle phi0 = 0 "Initial crank angle";
+  PSHEV.RippleEngine engine "Engine under test";
+  Rotational.Sources.Speed drive(exact=true, phi(start=phi0, fixed=true)) "Constant-speed drive";
+  Blocks.Sources.Constant speed(k=w0) "Speed command";
+  Blocks.Sources.Step throttleSignal(offset=th0, height=dth, startTime=t_th) "Throttle step";
+  Blocks.Sources.Constant ignitionSignal(k=ign) "Ignition";
+equation
+  connect(speed.y, drive.w_ref);
+  connect(drive.flange, engine.flange);
+  connect(throttleSignal.y, engine.throttle);
+  connect(ignitionSignal.y, engine.ignition);
+end EngineThrottleStep;
+"""
+STEP_RPM = 1000
+STEP_PHI0 = 0.25 * DEG  # off the 0.5 deg output grid, so that no output point is a BDC or a spark
+STEP_THETA = 780 * DEG + STEP_PHI0  # cylinder 1 at 60 deg (expansion), 3 at -120 deg (compression)
+IVC_THETA = FIRING_TDC - np.pi  # crank angles of the BDCs before compression (mod 720 deg)
+
+
+@pytest.fixture(scope="module")
+def throttle_step_model(tmp_path_factory):
+    from pshev_dsl import api
+
+    path = tmp_path_factory.mktemp("engine") / "throttle_step.pshev"
+    path.write_text(THROTTLE_STEP)
+    return api.load(str(path), model="EngineThrottleStep")
+
+
+def simulate_throttle_step(model, th0, dth, t_th, stop):
+    """A throttle step at constant speed (1000 rpm, ignition 1), output every 0.5 deg, with the
+    values before and after each event as extra rows."""
+    w0 = STEP_RPM * RPM
+    return model.simulate(start=0.0, stop=stop, interval=0.5 * DEG / w0, tolerance=1e-9,
+                          params={"w0": w0, "th0": th0, "dth": dth, "t_th": t_th, "ign": 1.0,
+                                  "phi0": STEP_PHI0}, progress=False, event_points=True)
+
+
+@pytest.fixture(scope="module")
+def big_step(throttle_step_model):
+    """Throttle 6 % -> 24 % at STEP_THETA (as the plant at ignition), 0.25 s after the step."""
+    w0 = STEP_RPM * RPM
+    t_th = (STEP_THETA - STEP_PHI0) / w0
+    return w0, t_th, simulate_throttle_step(throttle_step_model, 0.06, 0.18, t_th, t_th + 0.25)
+
+
+def single_rows(time):
+    """Rows that are not one of the before/after pairs at an event time."""
+    pair = np.diff(time) == 0
+    keep = np.ones(len(time), dtype=bool)
+    keep[1:] &= ~pair
+    keep[:-1] &= ~pair
+    return keep
+
+
+def step_manifold(t, t_th, w0, th0=0.06, th1=0.24):
+    """Analytic p_man(t) of the step run: the closed form at th0 before, the filling solution
+    after the step."""
+    _, p0 = combustion_pressure_rise(w0, th0, 1.0)
+    p_after, _ = manifold_step_pressure(np.asarray(t) - t_th, p0, w0, th1)
+    return np.where(np.asarray(t) < t_th, p0, p_after)
+
+
+def trapped_pressures(theta, t_th, w0):
+    """(4, N) pressure each cylinder trapped at its last BDC before compression (p_man there;
+    the initial p_man for a cylinder with no BDC since the start)."""
+    last_bdc = [s + 4 * np.pi * np.floor((theta - s) / (4 * np.pi)) for s in IVC_THETA]
+    return np.array([step_manifold(np.maximum(b - STEP_PHI0, 0.0) / w0, t_th, w0)
+                     for b in last_bdc])
+
+
+def test_throttle_step_does_not_step_the_torque(big_step):
+    """At the step the torque just after equals the torque just before (the old quasi-steady
+    manifold, every cylinder reading the current p_man, jumped by tens of N.m here)."""
+    w0, t_th, res = big_step
+    at = np.flatnonzero(res.time == t_th)[[0, -1]]  # the rows before and after the event
+    assert res["engine.theta"][at[0]] == pytest.approx(STEP_THETA, abs=1e-9)
+    assert res["engine.throttle"][at[0]] == 0.06 and res["engine.throttle"][at[1]] == 0.24
+    cycle = (res.time < t_th) & (res["engine.theta"] >= STEP_THETA - 4 * np.pi)
+    ripple = np.ptp(res["engine.tau"][cycle])  # peak-to-peak over the last cycle before
+    jump = abs(res["engine.tau"][at[1]] - res["engine.tau"][at[0]])
+    assert jump <= 1e-9 * ripple, f"torque step {jump:.3e} N.m (ripple {ripple:.1f} N.m)"
+    old_jump = float(reference_torque(STEP_THETA, w0, 0.24, 1.0)
+                     - reference_torque(STEP_THETA, w0, 0.06, 1.0))
+    assert abs(old_jump) > 0.5 * ripple, (old_jump, ripple)  # 149 N.m against 120 N.m p-p
+    # one sample later the torque has moved by the ripple's own slope only
+    ref_next = reference_torque(res["engine.theta"][at[1] + 1], w0, 0.06, 1.0)
+    ref_now = reference_torque(STEP_THETA, w0, 0.06, 1.0)
+    moved = res["engine.tau"][at[1] + 1] - res["engine.tau"][at[1]]
+    assert abs(moved - (ref_next - ref_now)) <= 1e-3 * ripple, (moved, ref_next - ref_now)
+
+
+def test_manifold_fills_as_the_analytic_solution(big_step):
+    """p_man after the 6 % -> 24 % step follows the exact solution of the filling equation and
+    settles to the closed form at 24 %. Its 63 % time (29.4 ms at 1000 rpm) is about three times
+    the time constant linearised at the final state (10.0 ms): over most of the rise the
+    throttle flow is near choked and hardly grows with p_man, so the linearisation holds only for
+    small steps (test_small_throttle_step_has_the_linearised_time_constant)."""
+    w0, t_th, res = big_step
+    t, p_man = res.time, res["engine.p_man"]
+    expected = step_manifold(t, t_th, w0)
+    err = np.max(np.abs(p_man / expected - 1))
+    assert err <= 1e-9, f"p_man vs the analytic filling solution: relative {err:.2e}"
+    _, p0 = combustion_pressure_rise(w0, 0.06, 1.0)
+    _, p1 = combustion_pressure_rise(w0, 0.24, 1.0)
+    assert abs(p_man[-1] / p1 - 1) <= 1e-6, (p_man[-1], p1)  # settled to the closed form
+    assert abs(res["engine.p_man_ss"][-1] / p1 - 1) <= 1e-12
+    after = t >= t_th
+    t63 = np.interp(p0 + (1 - np.exp(-1)) * (p1 - p0), p_man[after], t[after]) - t_th
+    _, time_at = manifold_step_pressure(0.0, p0, w0, 0.24)
+    t63_exact = time_at(np.arcsin((p0 + (1 - np.exp(-1)) * (p1 - p0)) / ENGINE["p_amb"]))
+    assert t63 == pytest.approx(t63_exact, rel=1e-3), (t63, t63_exact)
+    tau_final, tau_start = manifold_time_constant(w0, 0.24), manifold_time_constant(w0, 0.06)
+    assert tau_final < t63 < tau_start, (tau_final, t63, tau_start)
+
+
+def test_small_throttle_step_has_the_linearised_time_constant(throttle_step_model):
+    """Throttle 24 % -> 25 % at 1000 rpm: the 63 % time of p_man equals the time constant of the
+    linearised filling equation, V_man/(R*T)/(k_w + beta^2/k_w) = 8.6 ms, within 10 %."""
+    w0, t_th = STEP_RPM * RPM, 0.01
+    res = simulate_throttle_step(throttle_step_model, 0.24, 0.01, t_th, t_th + 0.1)
+    t, p_man = res.time, res["engine.p_man"]
+    _, p0 = combustion_pressure_rise(w0, 0.24, 1.0)
+    _, p1 = combustion_pressure_rise(w0, 0.25, 1.0)
+    assert p1 - p0 > 200.0  # Pa
+    assert abs(p_man[-1] / p1 - 1) <= 1e-6, (p_man[-1], p1)
+    after = t >= t_th
+    t63 = np.interp(p0 + (1 - np.exp(-1)) * (p1 - p0), p_man[after], t[after]) - t_th
+    tau = manifold_time_constant(w0, 0.25)
+    assert t63 == pytest.approx(tau, rel=0.1), (t63, tau)
+
+
+def test_cylinders_keep_their_trapped_charge_after_the_step(big_step):
+    """Cylinder 3 (at -120 deg, compressing, at the step) and cylinder 1 (at 60 deg, expanding)
+    keep the pressure trajectory of the steady 6 % run, cylinder 3 including its combustion at
+    885 deg, until their exhaust-to-intake blends (1240 and 1060 deg); their trapped pressures
+    change only at their next BDCs (1440 and 1260 deg). The whole run matches numpy with the
+    analytic manifold pressure and each cylinder's pressure at its last BDC."""
+    w0, t_th, res = big_step
+    theta = res["engine.theta"]
+    keep = single_rows(res.time)
+    charged = sparked_since(theta, STEP_PHI0)
+    p_steady, _ = reference_cylinders(theta, w0, 0.06, 1.0, charged)
+    p_man = step_manifold(res.time, t_th, w0)
+    p_now, _ = reference_cylinders(theta, w0, 0.24, 1.0, charged, p_man=p_man,
+                                   p_trap=[p_man] * 4)  # as if every cylinder read p_man
+    _, p0 = combustion_pressure_rise(w0, 0.06, 1.0)
+    for cyl, k, blend, bdc in ((3, 2, 1240, 1440), (1, 0, 1060, 1260)):
+        kept = keep & (theta >= STEP_THETA) & (theta < blend * DEG)
+        p_sim = res[f"engine.p[{cyl}]"]
+        peak = np.max(p_sim[kept])
+        err = np.max(np.abs(p_sim - p_steady[k])[kept])
+        assert err <= 1e-9 * peak, f"cylinder {cyl}: {err:.3e} Pa from the steady 6 % run"
+        assert np.max(np.abs(p_now[k] - p_steady[k])[kept]) > 0.1 * peak  # not vacuous
+        before_bdc = (theta >= STEP_THETA) & (theta < bdc * DEG)
+        assert np.allclose(res[f"engine.p_trap[{cyl}]"][before_bdc], p0, rtol=1e-12, atol=0), cyl
+        assert res[f"engine.p_trap[{cyl}]"][-1] > 2.5 * p0, cyl
+    p_ref, tau_ref = reference_cylinders(theta, w0, 0.24, 1.0, charged, p_man=p_man,
+                                         p_trap=trapped_pressures(theta, t_th, w0))
+    for i in range(4):
+        trap_err = np.max(np.abs(res[f"engine.p_trap[{i + 1}]"] / trapped_pressures(
+            theta, t_th, w0)[i] - 1)[keep])
+        assert trap_err <= 1e-9, (i + 1, trap_err)
+    scale = np.max(np.abs(tau_ref))
+    err = np.max(np.abs(res["engine.tau"] - tau_ref)[keep])
+    assert err <= 1e-9 * scale, f"max |T_ERT - reference| = {err:.3e} (scale {scale:.1f} N.m)"
