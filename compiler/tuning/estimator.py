@@ -82,12 +82,35 @@ def kalman_gain(phi, h, q, r) -> np.ndarray:
     return (p @ h.T / s).ravel()
 
 
-def motor_gain(m: MotorSpec, Ts: float = TS) -> np.ndarray:
-    phi, gam, h = motor_model(m.J, Ts)
+def motor_noise(m: MotorSpec, Ts: float = TS) -> np.ndarray:
+    """Process noise: the torque feedback's noise on angle and speed (held over the sample),
+    the reaction torque's random walk."""
     q = np.diag([0.0, (m.sigma_T * Ts / m.J) ** 2, (m.rate_S * Ts) ** 2])
     q[0, 0] = (m.sigma_T * Ts ** 2 / (2 * m.J)) ** 2
     q[0, 1] = q[1, 0] = (m.sigma_T ** 2) * (Ts ** 3) / (2 * m.J ** 2)
-    return kalman_gain(phi, h, q, m.resolver.variance)
+    return q
+
+
+def motor_gain(m: MotorSpec, Ts: float = TS) -> np.ndarray:
+    phi, _, h = motor_model(m.J, Ts)
+    return kalman_gain(phi, h, motor_noise(m, Ts), m.resolver.variance)
+
+
+def filtered_covariance(m: MotorSpec, Ts: float = TS) -> np.ndarray:
+    """Steady-state error covariance of the motor observer after the correction."""
+    from scipy.linalg import solve_discrete_are
+
+    phi, _, h = motor_model(m.J, Ts)
+    p = solve_discrete_are(phi.T, h.T, motor_noise(m, Ts), np.atleast_2d(m.resolver.variance))
+    return (np.eye(3) - np.outer(motor_gain(m, Ts), h)) @ p
+
+
+def speed_variance(m: MotorSpec, Ts: float = TS) -> float:
+    return float(filtered_covariance(m, Ts)[1, 1])
+
+
+def reaction_variance(m: MotorSpec, Ts: float = TS) -> float:
+    return float(filtered_covariance(m, Ts)[2, 2])
 
 
 def engine_gain(Ts: float = TS) -> np.ndarray:
@@ -99,20 +122,6 @@ def engine_gain(Ts: float = TS) -> np.ndarray:
 def closed_loop_poles(phi, h, k) -> np.ndarray:
     """Poles of the estimation error, e(k) = (I - K H) Phi e(k-1)."""
     return np.linalg.eigvals((np.eye(len(k)) - np.outer(k, h)) @ phi)
-
-
-def bandwidth_hz(phi, h, k, Ts: float = TS) -> float:
-    """-3 dB frequency of the disturbance estimate's transfer from the true disturbance
-    (the last state), from the error system's frequency response."""
-    a = (np.eye(len(k)) - np.outer(k, h)) @ phi
-    n = len(k)
-    for f in np.geomspace(0.5, 0.5 / Ts, 2000):
-        z = np.exp(2j * math.pi * f * Ts)
-        # a step of the disturbance enters the error as -(unit) on the last state per sample
-        e = np.linalg.solve(z * np.eye(n) - a, a[:, -1] * 0 + (np.eye(n) - np.outer(k, h))[:, -1] * z)
-        if abs(1 - e[-1]) < 1 / math.sqrt(2):
-            return float(f)
-    return 0.5 / Ts
 
 
 def record_text(Ts: float = TS) -> str:

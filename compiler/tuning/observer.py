@@ -137,6 +137,9 @@ class ObserverProblem:
     omega_inf: float
     T_TI_nom: float
     i0: float
+    noise: tuple = ()  # () : fitness (60) as printed; (sigma_y1, sigma_y2, sigma_F1, sigma_F2):
+    #                    the noise-aware criterion e_lim(59)^2 + var_noise (dste_noise.py)
+    Ts: float = 1e-3  # the DSTE's sample period (noise criterion)
 
     @property
     def A_(self) -> np.ndarray:
@@ -242,7 +245,8 @@ def evaluate(problem: ObserverProblem, kappa_1: float, L) -> Evaluation:
     e_lim = problem.omega_inf * abs(a.sum()) / LG if LG > 0 else math.inf
     return Evaluation(
         kappa_1=float(kappa_1), L=tuple(float(x) for x in L), LG=LG,
-        LH=tuple(float(x) for x in a), e_lim=e_lim, bound=bound, fitness=abs(bound - e_lim),
+        LH=tuple(float(x) for x in a), e_lim=e_lim, bound=bound,
+        fitness=float(criterion(problem, np.array([bound]), np.array([e_lim]), L[None, :])[0]),
         margin_51=float(m1[0, 0]), lmi2_min_eig=float(np.linalg.eigvalsh(m2).min()),
         schur_margin=float(m1[0, 0] - a @ a))
 
@@ -268,9 +272,19 @@ def evaluate_batch(problem: ObserverProblem, X: np.ndarray) -> tuple[np.ndarray,
     with np.errstate(divide="ignore", invalid="ignore"):
         bound = problem.omega_inf ** 2 * np.einsum("ij,ij->i", a, a) / (4 * k1 * problem.kappa_2)
         e_lim = problem.omega_inf * np.abs(a.sum(axis=1)) / LG
-        fitness = np.abs(bound - e_lim)
+        fitness = criterion(problem, bound, e_lim, L)
     fitness = np.where((violation > 0) | ~np.isfinite(fitness), np.inf, fitness)
     return fitness, violation
+
+
+def criterion(problem: ObserverProblem, bound, e_lim, L) -> np.ndarray:
+    """The GA's cost: fitness (60) as printed, |bound(57) - e_lim(59)|, or, when the problem
+    carries the noise of the DSTE's inputs, e_lim(59)^2 + the error variance from that noise."""
+    if not problem.noise:
+        return np.abs(bound - e_lim)
+    from .dste_noise import noise_variance_batch
+
+    return e_lim ** 2 + noise_variance_batch(problem, L, problem.noise, problem.Ts)
 
 
 def best_kappa1(problem: ObserverProblem, L, kappa1_range: tuple) -> float | None:

@@ -42,6 +42,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     a.add_argument("--seed", type=int, default=0)
     a.add_argument("--no-polish", action="store_true",
                    help="report the GA's best as is (no Nelder-Mead polish)")
+    a.add_argument("--criterion", choices=["noise", "paper"], default="noise",
+                   help="the GA's cost: noise (default) = e_lim(59)^2 plus the error variance "
+                        "from the noise of the DSTE's inputs (the sensors' stated noise through "
+                        "the DCCS's observers, compiler/tuning/dste_noise.py); paper = fitness "
+                        "(60) as printed, |bound(57) - e_lim(59)|")
     o = parser.add_argument_group("output")
     o.add_argument("--json", action="store_true", help="print the result as JSON")
     o.add_argument("--write", metavar="FILE.pshev", help="write the gain as a record ObserverGain")
@@ -146,6 +151,12 @@ def tune_and_report(params, args) -> Report:
         migration_interval=args.migration_interval, seed=args.seed, polish=not args.no_polish)
     options.validate()
     problem = build_problem(params)
+    if getattr(args, "criterion", "paper") == "noise":
+        import dataclasses
+
+        from compiler.tuning.dste_noise import input_sigma
+
+        problem = dataclasses.replace(problem, noise=input_sigma(params["I_R"]))
     box = replace_box(feasible_box(problem), kappa_1=args.kappa1_range, l1=args.l1_range,
                       l2=args.l2_range)
     result = _tune_with_progress(problem, box, options, args.quiet)
@@ -217,7 +228,7 @@ def format_text(r: Report) -> str:
         f"  L*G = {ev.LG:.10g} 1/s",
         f"  e_lim(inf), eq (59) = {ev.e_lim:.6g}",
         f"  bound on e(inf)^2, eq (57) = {ev.bound:.6g}",
-        f"  fitness F_GA, eq (60) = {ev.fitness:.3g} (GA's best before polish: "
+        f"  {_criterion_name(r.problem)} = {ev.fitness:.3g} (GA's best before polish: "
         f"{res.ga_fitness:.3g})",
         f"  margins: (51) / 1st LMI: {ev.margin_51:.6g}; 2nd LMI min eigenvalue: "
         f"{ev.lmi2_min_eig:.6g}; Schur complement: {ev.schur_margin:.6g}",
@@ -295,7 +306,7 @@ def gain_record_text(r: Report) -> str:
         ("LG", ev.LG, "1/s", "L*G, the error pole of eq (48)"),
         ("e_lim", ev.e_lim, "", "static error bound for unit steps, eq (59)"),
         ("e_bound_sq", ev.bound, "", "ISS bound on e(inf)^2, eq (57)"),
-        ("fitness", ev.fitness, "", "F_GA, eq (60)"),
+        ("fitness", ev.fitness, "", _criterion_name(r.problem)),
         ("T_TI_nom", p["T_TI_nom"], "N.m", "nominal TI torque, z = T_TI/T_TI_nom"),
         ("I_R", p["I_R"], "kg.m2", "ring-side inertia of eq (34)"),
         ("I_L", p["I_L"], "kg.m2", "load inertia referred to the ring, eq (35)"),
@@ -312,6 +323,13 @@ def gain_record_text(r: Report) -> str:
                "such limit.")
     return gain_record(fields, "DSTE observer gain tuned by GA under the LMIs (58), seed eq (60)",
                        comment=comment)
+
+
+def _criterion_name(problem) -> str:
+    if problem.noise:
+        return ("cost e_lim(59)^2 + var_noise (noise of the DSTE's inputs: "
+                + ", ".join(f"{x:.3g}" for x in problem.noise) + ")")
+    return "fitness F_GA, eq (60)"
 
 
 def _write_estimator(path: str) -> None:
