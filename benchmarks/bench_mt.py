@@ -1,6 +1,7 @@
 """Speed of the mode-transition study: three strategies of one case, and the cost of a DCCS sample.
 
     python benchmarks/bench_mt.py [--case nominal] [--methods auto DOP853] [--repeat 1]
+    python benchmarks/bench_mt.py --study-all [--plant ideal|compliant]
 
 Prints the compile time of PSHEV.Scenarios.ModeTransition (cold, in this process with an empty
 cache), the wall time of BC, TCRL and TCRL-ADFC on one case (2.5 simulated seconds each, 2500
@@ -31,8 +32,13 @@ def main():
     ap.add_argument("--methods", nargs="+", default=["auto", "DOP853"],
                     help="integration methods to compare (auto: the native DOPRI5 if numba)")
     ap.add_argument("--repeat", type=int, default=1, help="runs per strategy (best is kept)")
+    ap.add_argument("--study-all", action="store_true",
+                    help="time the whole `pshev mt --all` (a fresh process, cold then warm cache)")
+    ap.add_argument("--plant", default="ideal", choices=["ideal", "compliant"])
     args = ap.parse_args()
     os.environ["PSHEV_CACHE"] = tempfile.mkdtemp(prefix="pshev-bench-mt-")
+    if args.study_all:
+        return study_all(args.plant)
     from pshev_dsl import api
     from compiler.mt import cases as C
     from compiler.mt import study
@@ -59,6 +65,22 @@ def main():
         print(f"three strategies together: {total:.2f} s wall for {runs[0].simulated:.2f} s "
               f"simulated = {study.realtime_factor(runs):.2f}x real time")
         sample_cost(compiled, specs[-1], method, study)
+
+
+def study_all(plant: str) -> None:
+    """`pshev mt --all` (14 runs: nominal, Table 3, 20 and 50 km/h, Fig 16) in a fresh process:
+    the first with an empty cache (compile and native code included), then with it warm."""
+    import subprocess
+
+    out = tempfile.mkdtemp(prefix="pshev-bench-mt-out-")
+    cmd = [sys.executable, "-m", "pshev_dsl", "mt", "--all", "--plant", plant, "--quiet",
+           "--no-figures", "--out", out]
+    for label in ("cold cache", "warm cache"):
+        t0 = time.perf_counter()
+        subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, cwd=ROOT)
+        wall = time.perf_counter() - t0
+        print(f"pshev mt --all --plant {plant} ({label}): {wall:.1f} s wall for 14 runs of "
+              f"2.5 s = {14 * 2.5 / wall:.2f}x real time")
 
 
 def best_of(compiled, spec, method, repeat, study):

@@ -238,6 +238,23 @@ def test_torque_estimator_carrier_torque_from_the_damper_twist():
     assert close(r["est.T_c_hat"], 0.95 * (40 + 5 * np.sin(250 * t) - 0.0039 * a_c))
 
 
+def test_damper_torque_from_the_twist_and_its_crank_synchronous_ripple_model():
+    """The twist is read exactly; the ripple model's rate converges to the analytic rate of a
+    steady two-harmonic ripple (1 % of its amplitude after 0.3 s); without the model the rate
+    is the speed difference given."""
+    r = run("Damper", 0.5)
+    t = r.time
+    late = t > 0.3
+    assert close(r["damper.dphi"], r["twist"], 1e-9)
+    amp = 0.016 * 125.66
+    assert np.max(np.abs(r["damper.rate"][late] - r["rate"][late])) < 0.01 * amp
+    assert np.all(r["damper.wgt"][late] > 0.999)
+    torque = 618 * r["twist"] + 10 * r["rate"]
+    assert np.max(np.abs(r["damper.T_tds"][late] - torque[late])) < 0.01 * 10 * amp
+    r0 = run("Damper", 0.05, params={"damper.rippleModel": 0})
+    assert close(r0["damper.rate"][1:], r0["rate"][1:], 1e-9)
+
+
 def test_tcrl_commands_stay_within_the_motor_torque_and_power_limits():
     r = run("TCRLLimits", 0.05)
     assert np.max(r["tcrl.Y1"]) == pytest.approx(50e3 / 800, rel=1e-12)  # power limit

@@ -17,13 +17,14 @@ from dataclasses import dataclass
 TRAINING = {"v_kmh": 40.0, "persons": 2.0, "slope": 0.02, "noise_seed": 101.0}
 
 GRID = {
+    "rippleModel": (0.0, 1.0),
     "K_R": (0.0, 0.25, 0.5),
     "K_C": (0.0, 0.3, 0.6, 0.9),
     "tau_lead": (0.0, 2.8e-3),
     "tau_pred": (0.0, 2.4e-3),
 }
 
-PARAMETER_OF = {"K_R": "dccs.K_R", "K_C": "dccs.K_C", "tau_lead": "dccs.tau_lead",
+PARAMETER_OF = {"rippleModel": "dccs.rippleModel", "K_R": "dccs.K_R", "K_C": "dccs.K_C", "tau_lead": "dccs.tau_lead",
                 "tau_pred": "dccs.tau_pred"}
 
 

@@ -271,3 +271,33 @@ def fig_jset_sweep(sweep, out_dir):
         ax.legend(fontsize=7)
     fig.suptitle("Preset jerk sweep (nominal case, realistic sensors)", fontsize=10)
     return _save(fig, out_dir, "fig_jset_sweep.png")
+
+
+def fig_dste_gain(sweep, out_dir, G):
+    """DSTE error (share of the max drive-shaft torque) and |jerk| max against L*G."""
+    from .metrics import observer_check
+
+    plt = _plt()
+    fig, (a, b) = plt.subplots(1, 2, figsize=(10, 3.6))
+    groups = {}
+    for r in sweep:
+        over = dict(r.spec.overrides)
+        lg = over["dccs.dste.gain.l1"] * G[0] + over["dccs.dste.gain.l2"] * G[1]
+        chk = observer_check(r.result.time, r.result["dccs.dste.T_S_hat"],
+                             4.044 * r.result["plant.tau_TI"], r.spec.t_mt)
+        key = "K_R = %g" % over["dccs.K_R"] if "dccs.K_R" in over else "K_R calibrated"
+        groups.setdefault(key, []).append((lg, 100 * chk.share, r.metrics.jerk_max))
+    for key, rows in groups.items():
+        rows.sort()
+        a.loglog([x[0] for x in rows], [x[1] for x in rows], "o-", label=key)
+        b.semilogx([x[0] for x in rows], [x[2] for x in rows], "o-", label=key)
+    a.axhline(3, color="k", lw=0.6, ls=":", label="3 % (paper)")
+    a.set_xlabel("DSTE gain L*G (1/s)")
+    a.set_ylabel("max DSTE error (% of max torque)")
+    b.set_xlabel("DSTE gain L*G (1/s)")
+    b.set_ylabel("TCRL-ADFC |jerk| max (m/s^3)")
+    for ax in (a, b):
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=7)
+    fig.suptitle("DSTE gain: error and jerk (Fig 16(a) case, realistic sensors)", fontsize=10)
+    return _save(fig, out_dir, "fig_dste_gain.png")

@@ -147,3 +147,27 @@ def realtime_factor(runs) -> float:
     faster than real time)."""
     wall = sum(r.wall for r in runs)
     return runs[0].simulated / wall if wall > 0 else math.inf
+
+
+# DSTE gains of the gain sweep (L*G, 1/s): the committed gain's direction scaled (every one
+# LMI-feasible) and, last, the gain of the paper's criterion (60) (L*G = 2e7).
+GAIN_SWEEP_LG = (250.0, 1000.0, 4000.0, 16000.0, 64000.0)
+PAPER_GAIN = (-67.76280894302181, -18.028739301666462)
+
+
+def gain_specs(base_gain, K_R_values=(None, 0.5), overrides=()) -> list[RunSpec]:
+    """The Fig 16(a) case under TCRL-ADFC at each DSTE gain of the sweep, with the calibrated
+    K_R (None) and with the ring channel on (K_R = 0.5), where the estimate drives the motors."""
+    l1, l2, lg = base_gain[:3]
+    gains = [(l1 * g / lg, l2 * g / lg) for g in GAIN_SWEEP_LG] + [PAPER_GAIN]
+    case = next(c for c in C.dste_cases() if c.name == "dste_a")
+    specs = []
+    for k in K_R_values:
+        for g in gains:
+            over = dict(overrides)
+            over.update({"dccs.dste.gain.l1": g[0], "dccs.dste.gain.l2": g[1]})
+            if k is not None:
+                over["dccs.K_R"] = k
+            tag = f"_L{abs(g[0]):.3g}" + ("" if k is None else f"_KR{k:g}")
+            specs.append(RunSpec(case, 3, 7.0, tuple(over.items()), tag=tag))
+    return specs

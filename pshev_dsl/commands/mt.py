@@ -32,6 +32,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "any other parameter of PSHEV.Scenarios.ModeTransition")
     parser.add_argument("--speeds", action="store_true",
                         help="also run the nominal case at 20 and 50 km/h")
+    parser.add_argument("--gain-sweep", action="store_true",
+                        help="the Fig 16(a) case at DSTE gains L*G = 250 ... 64000 1/s and the "
+                             "paper criterion's 2e7: DSTE error and jerk against the gain")
     parser.add_argument("--jset-sweep", action="store_true",
                         help="the nominal case at j_set = 3, 5, 7, 10, 15 m/s^3 (TCRL, TCRL-ADFC): "
                              "|jerk| max and MT duration against the preset")
@@ -65,11 +68,15 @@ def run(args) -> int:
         specs += study.default_specs(["dste_a", "dste_b"], [3], args.jset, args.seed, overrides)
     if args.jset_sweep:
         specs += study.jset_specs([2, 3], overrides=overrides)
+    gain = _committed_gain(compiled)
+    if args.gain_sweep:
+        specs += study.gain_specs(gain, overrides=overrides)
     every = study.run_all(compiled, specs, progress=False if args.quiet else None,
                           start=args.start, stop=args.stop, arms_window=args.arms_window,
                           method=args.method)
     runs = [r for r in every if not r.spec.tag]
-    sweep = [r for r in every if r.spec.tag]
+    sweep = [r for r in every if r.spec.tag.startswith("_j")]
+    gains = [r for r in every if r.spec.tag.startswith("_L")]
     checks = _checks(runs)
     os.makedirs(args.out, exist_ok=True)
     csvs = [study.write_csv(r, args.out) for r in every]
@@ -78,6 +85,10 @@ def run(args) -> int:
         from compiler.mt import figures as F
 
         figures.append(F.fig_jset_sweep(sweep, args.out))
+    if gains and not args.no_figures:
+        from compiler.mt import figures as F
+
+        figures.append(F.fig_dste_gain(gains, args.out, gain[3:]))
     if args.json:
         doc = report.as_json(runs, args.jset, args.arms_window)
         doc["checks"] = checks
@@ -92,6 +103,8 @@ def run(args) -> int:
     for line in _check_lines(checks):
         print(line)
     for line in _sweep_lines(_sweep_rows(sweep)):
+        print(line)
+    for line in _gain_lines(gains, gain[3:]):
         print(line)
     print(_speed_line(runs or every, C, study))
     print(f"wrote {len(csvs)} CSV file(s) and {len(figures)} figure(s) to {args.out}/")
@@ -184,6 +197,30 @@ def _checks(runs) -> dict:
                 {"spectrum_window": window, "spectrum_peak": sp.peak_frequency,
                  "firing_frequency": fire})
     return out
+
+
+def _committed_gain(compiled) -> tuple:
+    """(l1, l2, L*G, G1, G2) of the DSTE gain the compiled scenario carries."""
+    values = dict(zip(compiled.parameter_names, compiled.parameters()))
+    g = [float(values[f"dccs.dste.gain.{n}"]) for n in ("l1", "l2", "G1", "G2")]
+    return (g[0], g[1], g[0] * g[2] + g[1] * g[3], g[2], g[3])
+
+
+def _gain_lines(gains, G) -> list[str]:
+    from compiler.mt.metrics import observer_check
+
+    if not gains:
+        return []
+    lines = ["DSTE gain sweep (Fig 16(a) case, TCRL-ADFC): L*G, K_R, max DSTE error, |jerk| max"]
+    for r in gains:
+        over = dict(r.spec.overrides)
+        lg = over["dccs.dste.gain.l1"] * G[0] + over["dccs.dste.gain.l2"] * G[1]
+        chk = observer_check(r.result.time, r.result["dccs.dste.T_S_hat"],
+                             4.044 * r.result["plant.tau_TI"], r.spec.t_mt)
+        kr = over.get("dccs.K_R", "cal")
+        lines.append(f"  {lg:10.4g} 1/s  K_R {kr!s:5s} {100 * chk.share:7.2f} %  "
+                     f"{r.metrics.jerk_max:7.2f} m/s^3")
+    return lines
 
 
 def _sweep_rows(sweep) -> list[dict]:
