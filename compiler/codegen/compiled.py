@@ -58,6 +58,7 @@ class CompiledModel:
     relation_slots: tuple = ()  # index of each relation value in the knowns vector
     relation_is_time: tuple = ()  # True: a time event at time_events()[k], hit exactly
     relation_texts: tuple = ()  # per relation: 'h <= 0 (file:line:col)', for messages
+    equation_texts: tuple = ()  # (variable, equation text, (file, line, col) | None)
     initial_slot: int = -1  # index of initial() in the knowns vector, or -1
     output_columns: tuple = ()  # per output name: its index in what outputs() returns
     state_spans: tuple = ()  # (file, line, col) | None: where each state is declared

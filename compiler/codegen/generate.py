@@ -192,6 +192,20 @@ class Generator:
         return deps
 
     # relations (zero crossings) ---------------------------------------------------------
+    def equation_texts(self) -> tuple:
+        """(variable, equation text, (file, line, col) | None) of each assigned variable, for
+        the messages of failures at run time (compiler/runtime/failures.py)."""
+        out = []
+        for b in self.causal.blocks:
+            for a in (b,) + tuple(getattr(b, "inner", ())):
+                eq = getattr(a, "equation", None)
+                if eq is None or not hasattr(a, "target"):
+                    continue
+                span = getattr(eq, "span", None)
+                out.append((a.target.name, getattr(eq, "text", "") or str(eq.residual),
+                            (span.file, span.line, span.col) if span else None))
+        return tuple(out)
+
     def relation_texts(self) -> tuple:
         """'lhs op rhs (file:line:col)' of each relation of self.rels, for messages."""
         where = {r.symbol.name: r for r in self.dae.relations}
@@ -484,6 +498,7 @@ class Generator:
             relation_slots=tuple(r[3] for r in self.rels),
             relation_is_time=tuple(r[4] is not None for r in self.rels),
             relation_texts=self.relation_texts(),
+            equation_texts=self.equation_texts(),
             initial_slot=(len(params) + discrete.index("initial()")
                           if "initial()" in discrete else -1),
             init_texts=init["texts"], init_spans=init["spans"],

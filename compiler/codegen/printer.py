@@ -22,7 +22,8 @@ ATOM, POW, UNARY, MUL, ADD, REL, NOT, AND, OR, COND = 100, 60, 50, 40, 30, 20, 1
 SCALAR_PRELUDE = (
     "from math import sin, cos, tan, asin, acos, atan, atan2, sinh, cosh, tanh, asinh, "
     "acosh, atanh, exp, log, log10, sqrt, fabs, floor, ceil, fmod, inf, nan, pow as _pow\n"
-    "from compiler.runtime.support import sign as _sign, heaviside as _heaviside\n"
+    "from compiler.runtime.support import sign as _sign, heaviside as _heaviside, "
+    "division_by_zero as _zoo\n"
 )
 
 _SCALAR_FUNCS = {
@@ -91,6 +92,12 @@ class Printer:
         if isinstance(e, sympy.core.relational.Relational):
             return self._relational(e)
         raise CodegenError(f"code generation does not support '{type(e).__name__}' in {e}")
+
+    def _ComplexInfinity(self, e) -> tuple[str, int]:
+        """sympy's zoo, a division by zero (1/(if time < 0.5 then 1 else 0)): scalar code
+        raises it where it is evaluated (support.division_by_zero); arrays get a nan row,
+        which the runtime evaluates again with the scalar code."""
+        return ("nan", ATOM) if self.vector else ("_zoo()", ATOM)
 
     def paren(self, e, prec: int) -> str:
         """Code of `e`, parenthesised unless it binds tighter than `prec`."""

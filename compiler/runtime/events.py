@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 
 from pshev_dsl.diagnostics import SimulationError
+from compiler.runtime.failures import model_failure
 
 MAX_ITERATIONS = 50
 MAX_EVENTS = 100_000
@@ -58,8 +59,13 @@ class Events:
         self.time_events = 0
         self.crossing_times: dict = {}  # (relation, new truth) -> its last crossing times
         self.zeno_interval, self.zeno_stop = 0.0, math.inf  # set by the integration
-        self.binder = compiled.binder(self.knowns)  # parameters fixed for the run
-        self.fns = self.binder(self.knowns)
+        self.now = None  # the time of the event being handled (None: the start)
+        try:
+            self.binder = compiled.binder(self.knowns)  # parameters fixed for the run
+        except (ArithmeticError, ValueError) as e:
+            raise model_failure(compiled, e, "evaluating the model failed for these "
+                                "parameter values") from None
+        self.fns = self.bind_now()
 
     @property
     def any(self) -> bool:
@@ -72,7 +78,16 @@ class Events:
         return [test(v) for test, v in zip(self.tests, g)]
 
     def rebind(self) -> None:
-        self.fns = self.binder(self.knowns)
+        self.fns = self.bind_now()
+
+    def bind_now(self) -> dict:
+        """The functions bound to the current knowns; a failure (a division by zero by a
+        discrete value an event set) names the equation and the time."""
+        try:
+            return self.binder(self.knowns)
+        except (ArithmeticError, ValueError) as e:
+            when = "at the start" if self.now is None else f"at time {self.now:.10g}"
+            raise model_failure(self.c, e, f"evaluating the model failed {when}") from None
 
     def set_values(self, values) -> bool:
         """Freeze new relation values; rebind if any changed."""
@@ -103,6 +118,7 @@ class Events:
 
     def settle(self, t, x, time_event: bool = False) -> bool:
         """Event iteration at (t, x): re-evaluate relations until none changes."""
+        self.now = t
         if not self.any:
             return False
         changed_any = False

@@ -40,6 +40,7 @@ import numpy as np
 
 from pshev_dsl.diagnostics import SimulationError, Span
 from compiler.runtime.events import Events
+from compiler.runtime.failures import model_failure
 from compiler.runtime.initialization import initialize
 from compiler.runtime.simulation import Integration, max_step, record
 
@@ -116,7 +117,7 @@ class Hybrid(Events):
     # binding -----------------------------------------------------------------------------
     def rebind(self) -> None:
         """Bind the continuous functions to the current knowns; wrap outputs and rhs."""
-        self.bound_fns = self.binder(self.knowns)
+        self.bound_fns = self.bind_now()
         self.binds += 1
         self.bound_values = [self.knowns[s] for s in self.layout.bound_slots]
         self.fns = self.wrapped(self.bound_fns)
@@ -238,8 +239,8 @@ class Hybrid(Events):
         try:
             n, r, m = self.bound_fns["discrete"](t, x, d, fire)
         except (ArithmeticError, ValueError) as e:
-            raise SimulationError(f"evaluating the discrete equations and when-clauses failed "
-                                  f"at time {t:.10g}: {e}") from None
+            raise model_failure(self.c, e, "evaluating the discrete equations and "
+                                f"when-clauses failed at time {t:.10g}") from None
         moved = [s for s in self._discrete_slots if n[s] != d[s]]
         for s in moved:
             d[s] = n[s]
@@ -300,6 +301,7 @@ class Hybrid(Events):
 
     def begin(self, t, x) -> None:
         """pre values := the values before the event."""
+        self.now = t
         d = self.knowns
         for p, v in self.layout.pre_pairs:
             d[p] = d[v]
@@ -546,7 +548,7 @@ class HybridIntegration(Integration):
             self.output(times[k - 1:k], np.asarray(x, dtype=float)[None, :], values, k - 1)
         elif k < len(times) and times[k] == t:
             t0 = _time.perf_counter()
-            record(ev.fns["outputs"], times[k:k + 1], (x,), values, k)
+            record(ev.fns["outputs"], times[k:k + 1], (x,), values, k, self.c)
             self.output_wall += _time.perf_counter() - t0
             k += 1
             self.filled = max(self.filled, k)
@@ -561,7 +563,7 @@ class HybridIntegration(Integration):
             if ev.layout.terminal_slot >= 0 and len(times) and times[-1] == t:
                 before = self.snapshot(t, x)
                 x = ev.terminal(t, x)  # the last point shows what `when terminal()` did
-                record(ev.fns["outputs"], times[-1:], (x,), values, len(times) - 1)
+                record(ev.fns["outputs"], times[-1:], (x,), values, len(times) - 1, self.c)
                 if before is not None:
                     ev.event_rows.append((t, before, ev.fns["outputs"](t, x)))
             return
@@ -655,7 +657,8 @@ class HybridIntegration(Integration):
             return getattr(scipy.integrate, method)(self.events.fns["rhs"], t0,
                                                     np.array(x0, dtype=float), t_bound, **kwargs)
         except (ArithmeticError, ValueError) as e:
-            raise SimulationError(f"evaluating the model failed at time {t0:.10g}: {e}") from None
+            raise model_failure(self.c, e, f"evaluating the model failed at time {t0:.10g}") \
+                from None
 
     def restart(self, solver, t, x, t_bound) -> bool:
         """Restart an LSODA solver in place (the Fortran state is reset as for a new one,

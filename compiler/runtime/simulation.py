@@ -40,10 +40,12 @@ import numpy as np
 
 from pshev_dsl.diagnostics import SimulationError, UsageError
 from compiler.runtime.events import Events
+from compiler.runtime.failures import model_failure
 from compiler.runtime.initialization import initialize
 from compiler.runtime.parameters import knowns as _knowns
 from compiler.runtime.progress import Progress
 from compiler.runtime.result import Result, Stats
+from compiler.runtime.support import lenient
 
 METHODS = ("DOPRI5", "RK45", "RK23", "DOP853", "BDF", "Radau", "LSODA")
 STIFF = ("BDF", "Radau", "LSODA")
@@ -102,13 +104,16 @@ def _simulate(compiled, opts, params, progress, event_points, notes) -> Result:
     t_all = _time.perf_counter()
     t = _time.perf_counter()
     knowns = _knowns(compiled, params)
-    events, hybrid = _events(compiled, knowns, event_points)
-    wall["parameters"] = _time.perf_counter() - t
-    t = _time.perf_counter()
-    if hybrid:
-        x0, init_stats = events.initial(compiled, opts["start"])
-    else:
-        x0, init_stats = initial_state(compiled, events, opts["start"])
+    with lenient():  # the relations are not settled before initialization
+        events, hybrid = _events(compiled, knowns, event_points)
+        wall["parameters"] = _time.perf_counter() - t
+        t = _time.perf_counter()
+        if hybrid:
+            x0, init_stats = events.initial(compiled, opts["start"])
+        else:
+            x0, init_stats = initial_state(compiled, events, opts["start"])
+    events.now = opts["start"]
+    events.rebind()  # strictly: a division by zero at the start is an error
     wall["initialization"] = _time.perf_counter() - t
     times = output_times(opts["start"], opts["stop"], opts["interval"])
     t = _time.perf_counter()
@@ -291,13 +296,17 @@ def output_times(start: float, stop: float, interval: float) -> np.ndarray:
     return times
 
 
-def record(outputs, times, states, values, k: int) -> None:
-    """Output variables at times[k:k+len(states)] from the states there."""
+def record(outputs, times, states, values, k: int, compiled=None) -> None:
+    """Output variables at times[k:k+len(states)] from the states there; a failure names
+    the equation when `compiled` (the model of `outputs`) is given."""
     for j, (t, x) in enumerate(zip(times.tolist(), states), start=k):
         try:
             values[j] = outputs(t, x)
         except (ArithmeticError, ValueError) as e:
-            raise SimulationError(f"evaluating the outputs failed at time {t:.10g}: {e}") from None
+            prefix = f"evaluating the outputs failed at time {t:.10g}"
+            if compiled is None:
+                raise SimulationError(f"{prefix}: {e}") from None
+            raise model_failure(compiled, e, prefix) from None
 
 
 class Integration:
@@ -371,9 +380,9 @@ class Integration:
             bad = np.flatnonzero(~np.all(np.isfinite(block), axis=1))
             for j in bad.tolist():  # redo point by point: scalar code reports the failure
                 record(self.events.fns["outputs"], times[j:j + 1], states[j:j + 1], values,
-                       k + j)
+                       k + j, self.c)
         else:
-            record(self.events.fns["outputs"], times, states, values, k)
+            record(self.events.fns["outputs"], times, states, values, k, self.c)
         self.filled = max(self.filled, k + len(times))
         self.output_wall += _time.perf_counter() - t0
 
@@ -405,8 +414,8 @@ class Integration:
         try:
             message = solver.step()
         except (ArithmeticError, ValueError) as e:
-            raise SimulationError(f"evaluating the model failed after time "
-                                  f"{solver.t:.10g}: {e}") from None
+            raise model_failure(self.c, e, "evaluating the model failed after time "
+                                f"{solver.t:.10g}") from None
         if solver.status == "failed":
             raise SimulationError(f"the integrator {self.opts['method']} failed at time "
                                   f"{solver.t:.10g}: {message}")
@@ -512,7 +521,8 @@ class Integration:
         try:
             return cls(self.events.fns["rhs"], t0, np.array(x0, dtype=float), t_bound, **kwargs)
         except (ArithmeticError, ValueError) as e:
-            raise SimulationError(f"evaluating the model failed at time {t0:.10g}: {e}") from None
+            raise model_failure(self.c, e, f"evaluating the model failed at time {t0:.10g}") \
+                from None
 
     def jacobian(self, method, t0, x0):
         """The generated Jacobian as scipy wants it: a callable, or a constant matrix."""

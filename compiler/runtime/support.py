@@ -18,6 +18,29 @@ def sign(x: float) -> float:
     return 1.0 if x > 0 else (-1.0 if x < 0 else 0.0)
 
 
+_LENIENT = [0]  # > 0 while the relations are not settled yet (see lenient)
+
+
+def division_by_zero() -> float:
+    """What the generated code computes where sympy found a division by zero (`zoo`, as in
+    1/(if time < 0.5 then 1 else 0)): the error, when and where that branch is taken; nan
+    while the relations are not settled (the first binding reads them all false)."""
+    if _LENIENT[0]:
+        return math.nan
+    raise ZeroDivisionError("division by zero")
+
+
+class lenient:
+    """`with lenient():` division_by_zero gives nan (before the relations are settled; the
+    runtime binds once more after, strictly)."""
+
+    def __enter__(self):
+        _LENIENT[0] += 1
+
+    def __exit__(self, *exc):
+        _LENIENT[0] -= 1
+
+
 def heaviside(x: float) -> float:
     return 1.0 if x > 0 else (0.0 if x < 0 else 0.5)
 
