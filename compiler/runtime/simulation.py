@@ -24,10 +24,11 @@ native form of at most NATIVE_AUTO_MAX_LINES lines (numba's compile time grows f
 the code: a 400-inertia chain would take ~40 s), else LSODA; the statistics say why. DOPRI5
 is the Dormand-Prince 5(4) pair (RK45's method) compiled with the model's functions
 (native.py, dopri5.py): whole segments run in machine code, and only events, samples and
-output buffers come back to Python. It detects stiffness (Hairer's test)
-and says so in the statistics; LSODA then is the better choice: it switches between
-non-stiff Adams and stiff BDF on its own and uses the generated Jacobian in its stiff
-phases. Explicit methods (DOPRI5, RK45, RK23, DOP853) never use a Jacobian; BDF, Radau and
+output buffers come back to Python. It detects stiffness (Hairer's test); under auto the
+run is then repeated with LSODA (StiffSwitch), which switches between non-stiff Adams and
+stiff BDF on its own and uses the generated Jacobian in its stiff phases (an explicit answer
+on a stiff model can be off by far more than the tolerance); `method='DOPRI5'` only notes
+it. Explicit methods (DOPRI5, RK45, RK23, DOP853) never use a Jacobian; BDF, Radau and
 LSODA get the generated one (sparse for BDF/Radau when the model is large and sparse; a
 constant matrix when it depends on parameters only).
 """
