@@ -222,6 +222,20 @@ def test_planetary_lever_with_consistent_starts_matches_scipy_on_the_reduced_ode
     np.testing.assert_allclose(res["wS"], -2.5 * ref.y[3] + 3.5 * ref.y[1], atol=1e-7)
 
 
+def test_contradicting_starts_are_noted_and_the_constraint_holds(tmp_path):
+    """wS(start = -5.5) contradicts the lever (i*wR + (1 - i)*wC = -4): which start gives
+    way depends on the selected states; the note names it with its initial value."""
+    m = api.load(write(tmp_path, LEVER_FLAT.replace("wS(start = -4)", "wS(start = -5.5)")))
+    res = sim(m, stop=0.1, interval=0.05)
+    wS, wC, wR = res["wS"][0], res["wC"][0], res["wR"][0]
+    assert wS == pytest.approx(-2.5 * wR + 3.5 * wC, abs=1e-12)
+    unused = [n for n in res.stats.notes if n.startswith("start values not used")]
+    assert len(unused) == 1
+    assert f"wS (start -5.5, initial value {wS:.6g})" in unused[0] or \
+        f"wC (start 1.0, initial value {wC:.6g})" in unused[0] or \
+        f"wR (start 3.0, initial value {wR:.6g})" in unused[0], unused[0]
+
+
 @pytest.mark.parametrize("x, y, x0", [("(start = 0.2)", "", 0.2), ("", "(start = 0.7)", 0.3),
                                       ("(start = 0.2, stateSelect = StateSelect.prefer)",
                                        "(start = 0.7)", 0.2),
@@ -274,6 +288,26 @@ def test_boolean_initial_equation_sets_the_value_a_when_clause_later_changes(tmp
     res = sim(api.load(write(tmp_path, BOOLEAN)), stop=1.0, interval=0.1, method="LSODA")
     assert res["on"][0] == 1 and res["on"][-1] == 0
     assert res["z"][-1] == pytest.approx(0.5, abs=1e-8)
+
+
+PRE = """model PreInit "pre(count) set by an initial equation (count = pre(count) there)"
+  Integer count;
+  Real x(start = 0, fixed = true);
+initial equation
+  pre(count) = 3;
+equation
+  when time > 0.5 then
+    count = pre(count) + 1;
+  end when;
+  der(x) = count;
+end PreInit;
+"""
+
+
+def test_initial_equation_on_a_pre_value_sets_the_discrete_variable(tmp_path):
+    res = sim(api.load(write(tmp_path, PRE)), stop=1.0, interval=0.25, method="LSODA")
+    assert res["count"][0] == 3 and res["count"][-1] == 4
+    assert res["x"][-1] == pytest.approx(3 * 0.5 + 4 * 0.5, abs=1e-8)
 
 
 # --strict-init -------------------------------------------------------------------------------

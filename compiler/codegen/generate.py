@@ -146,8 +146,7 @@ class Generator:
         eqs = tuple(self.causal.initial_equations) + optional
         residuals = [syms(e.residual) for e in eqs]
         deps = self.state_dependencies()
-        ddeps = self.dependencies({v.name for v in self.dae.variables if v.kind == "discrete"},
-                                  [*prog.bind_steps, *prog.steps])
+        ddeps = self.dependencies(self.discrete_seeds(), [*prog.bind_steps, *prog.steps])
         state_index = {s: i for i, s in enumerate(prog.states)}
         dependencies, direct, direct_values, discrete = [], [], [], []
         for k, r in enumerate(residuals):
@@ -188,6 +187,14 @@ class Generator:
     def state_dependencies(self) -> dict:
         deps = {s: {i} for i, s in enumerate(self.prog.states)}
         return self.dependencies(deps, self.prog.steps)
+
+    def discrete_seeds(self) -> dict:
+        """Discrete variable (and its pre value, equal to it at initialization) -> itself."""
+        out = {}
+        for v in self.dae.variables:
+            if v.kind == "discrete":
+                out[v.name] = out[f"pre({v.name})"] = {v.name}
+        return out
 
     @staticmethod
     def dependencies(seeds, items) -> dict:

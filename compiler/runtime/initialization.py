@@ -81,6 +81,7 @@ class Initializer:
         match = self.plan(rest, free)
         x = self.solve(x, match, fixed)
         self.check_redundant(x, match, fixed, repeated + [k for k in rest if k not in match])
+        self.note_unused(x, [r for r in getattr(self, "tried", ()) if r not in match])
         return x
 
     def apply_direct(self, x, required: int) -> tuple[dict, list]:
@@ -121,7 +122,8 @@ class Initializer:
             self.refuse([i for i in free if i not in set(match.values())],
                         [k for k in rest if k not in match])
         else:
-            match = self.matching(rest, self.candidates(free), free)
+            self.tried = self.candidates(free)
+            match = self.matching(rest, self.tried, free)
             self.note_filled([r for r in match if r not in set(rest)])
         eqs = {k: i for k, i in match.items() if isinstance(k, int) and isinstance(i, int)}
         self.blocks = _block_triangular(list(eqs), self.adj, eqs)
@@ -194,6 +196,35 @@ class Initializer:
             "the initial conditions are under-specified; as OpenModelica and Dymola do, start "
             f"values complete them: {', '.join(parts)} (set `fixed = true` to make this "
             "explicit, or use --strict-init to refuse)")
+
+    def note_unused(self, x, rows) -> None:
+        """Explicit start values that could not be used and differ from the initial values
+        (they contradict the conditions used, e.g. starts on both sides of a gear)."""
+        given = getattr(self.c, "state_init", ())
+        eqs = [k for k in rows if not isinstance(k, tuple)]
+        r = dict(zip(eqs, self.residuals(x, eqs))) if eqs else {}
+        starts = self.fns["starts"]()
+        parts = []
+        for row in rows:
+            if isinstance(row, tuple):
+                i = row[1]
+                if i < len(given) and given[i][0] and abs(x[i] - starts[i]) > REDUNDANT_TOL * \
+                        max(1.0, abs(x[i])):
+                    parts.append(f"{self.c.state_names[i]} (start {float(starts[i]):.6g}, "
+                                 f"initial value {x[i]:.6g})")
+            else:
+                name, _, start = self.eq(row).replace(" (start value)", "").partition(" = ")
+                try:
+                    value = float(start)
+                except ValueError:  # a parameter expression: the difference says enough
+                    value = None
+                if abs(r[row]) > REDUNDANT_TOL * max(1.0, abs(value or 0.0)):
+                    parts.append(f"{name} (start {start}, initial value "
+                                 + (f"{value + r[row]:.6g})" if value is not None else
+                                    f"differs by {r[row]:.6g})"))
+        if parts:
+            self.notes.append("start values not used, as they contradict the conditions above: "
+                              + ", ".join(parts))
 
     # solving -----------------------------------------------------------------------------
     def solve(self, x, match, fixed) -> np.ndarray:
