@@ -255,6 +255,22 @@ def test_fixed_speeds_on_both_sides_of_an_ideal_gear_are_checked_and_accepted(tm
     assert_gear(res, 1.2, 2.0)
     assert res.stats.notes[0].startswith("the initial conditions are over-determined but "
                                          "consistent: 'inertia2.phi = 0.3 (fixed start)'")
+    assert len(res.stats.notes) == 1  # no start was tried in place of a fixed one
+
+
+def test_rigid_lever_with_every_inertia_fixed_consistently_is_accepted(tmp_path):
+    """LeverDrivetrain with mg1 and mg2 fixed too, at the lever's speeds: 4 equations are
+    redundant, and the run is the one of the 8 fixed starts (the reduced lever ODE)."""
+    text = open(model_path("ravigneaux.pshev")).read()
+    for name, w in (("mg1(J=J_S1", -3.179 * 30 + 4.179 * 20), ("mg2(J=J_S2", 2.342 * 30 - 1.342 * 20)):
+        text = text.replace(name, f"{name}, phi(start=0, fixed=true), w(start={w!r}, fixed=true)")
+    res = sim(api.load(write(tmp_path, text), "LeverDrivetrain"), stop=0.5, interval=5e-3,
+              method="Radau")
+    ref = lever_reference(res.time)
+    for name, expected in ref.items():
+        scale = max(1.0, float(np.max(np.abs(expected))))
+        np.testing.assert_allclose(res[name], expected, atol=1e-6 * scale, err_msg=name)
+    assert len(res.stats.notes) == 1 and "over-determined but consistent" in res.stats.notes[0]
 
 
 def test_inconsistent_fixed_speeds_are_an_error_naming_both_equations(tmp_path):

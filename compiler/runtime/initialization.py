@@ -81,8 +81,20 @@ class Initializer:
         match = self.plan(rest, free)
         x = self.solve(x, match, fixed)
         self.check_redundant(x, match, fixed, repeated + [k for k in rest if k not in match])
-        self.note_unused(x, [r for r in getattr(self, "tried", ()) if r not in match])
+        self.note_unused(x, self.lost(match))
         return x
+
+    def lost(self, match) -> list:
+        """Start rows that were tried but not used because other start rows took their
+        unknowns (not those that initial equations determine: their starts are guesses)."""
+        tried = getattr(self, "tried", ())
+        chosen = {col: row for row, col in match.items() if row in set(tried)}
+        out = []
+        for row in tried:
+            cols = [row[1]] if isinstance(row, tuple) else self.adj[row]
+            if row not in match and cols and all(c in chosen for c in cols):
+                out.append(row)
+        return out
 
     def apply_direct(self, x, required: int) -> tuple[dict, list]:
         """Fix the states of `x - <knowns> = 0` equations; (state -> equation, equations
@@ -199,7 +211,7 @@ class Initializer:
 
     def note_unused(self, x, rows) -> None:
         """Explicit start values that could not be used and differ from the initial values
-        (they contradict the conditions used, e.g. starts on both sides of a gear)."""
+        (they contradict the starts used, e.g. starts on both sides of a gear)."""
         given = getattr(self.c, "state_init", ())
         eqs = [k for k in rows if not isinstance(k, tuple)]
         r = dict(zip(eqs, self.residuals(x, eqs))) if eqs else {}
@@ -223,7 +235,7 @@ class Initializer:
                                  + (f"{value + r[row]:.6g})" if value is not None else
                                     f"differs by {r[row]:.6g})"))
         if parts:
-            self.notes.append("start values not used, as they contradict the conditions above: "
+            self.notes.append("start values not used, as they contradict the start values used: "
                               + ", ".join(parts))
 
     # solving -----------------------------------------------------------------------------
