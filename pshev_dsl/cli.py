@@ -98,6 +98,7 @@ def main(argv=None) -> int:
 
 
 def cmd_check(args) -> int:
+    from compiler.runtime.initialization import is_initialization_note
     from pshev_dsl import api
     from pshev_dsl.library import Library
     status = 0
@@ -113,7 +114,7 @@ def cmd_check(args) -> int:
                                  strict_init=args.strict_init)
                 print(f"{file}: {m.qualname}: ok ({len(dae.equations)} equations, "
                       f"{len(causal.states)} states, consistent initial values)")
-                for note in res.stats.notes:
+                for note in filter(is_initialization_note, res.stats.notes):
                     print(f"  note: {note}")
             except PshevError as err:
                 print(err.render(), file=sys.stderr)

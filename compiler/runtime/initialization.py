@@ -32,6 +32,14 @@ MAX_SWEEPS = 20  # turns of discrete solve and Newton before giving up
 SELECT_RANK = {"never": 0, "avoid": 1, "default": 2, "prefer": 3, "always": 4}
 
 
+NOTE_PREFIXES = ("the initial conditions are", "start values not used")
+
+
+def is_initialization_note(note: str) -> bool:
+    """Whether a result's note comes from here (pshev check shows only these)."""
+    return note.startswith(NOTE_PREFIXES)
+
+
 class Initializer:
     def __init__(self, compiled, fns, t0: float, strict: bool = False, discrete=None):
         self.c = compiled
