@@ -220,31 +220,32 @@ class Initializer:
     def note_unused(self, x, rows) -> None:
         """Explicit start values that could not be used and differ from the initial values
         (they contradict the starts used, e.g. starts on both sides of a gear)."""
-        given = getattr(self.c, "state_init", ())
         eqs = [k for k in rows if not isinstance(k, tuple)]
         r = dict(zip(eqs, self.residuals(x, eqs))) if eqs else {}
-        starts = self.fns["starts"]()
-        parts = []
-        for row in rows:
-            if isinstance(row, tuple):
-                i = row[1]
-                if i < len(given) and given[i][0] and abs(x[i] - starts[i]) > REDUNDANT_TOL * \
-                        max(1.0, abs(x[i])):
-                    parts.append(f"{self.c.state_names[i]} (start {float(starts[i]):.6g}, "
-                                 f"initial value {x[i]:.6g})")
-            else:
-                name, _, start = self.eq(row).replace(" (start value)", "").partition(" = ")
-                try:
-                    value = float(start)
-                except ValueError:  # a parameter expression: the difference says enough
-                    value = None
-                if abs(r[row]) > REDUNDANT_TOL * max(1.0, abs(value or 0.0)):
-                    parts.append(f"{name} (start {start}, initial value "
-                                 + (f"{value + r[row]:.6g})" if value is not None else
-                                    f"differs by {r[row]:.6g})"))
+        parts = [p for p in (self.unused_text(x, row, r) for row in rows) if p]
         if parts:
             self.notes.append("start values not used, as they contradict the start values used: "
                               + ", ".join(parts))
+
+    def unused_text(self, x, row, residuals) -> str:
+        """'name (start s, initial value v)' when the start differs, else ''."""
+        if isinstance(row, tuple):
+            i, given = row[1], getattr(self.c, "state_init", ())
+            start = float(self.fns["starts"]()[i])
+            if i < len(given) and given[i][0] and abs(x[i] - start) > REDUNDANT_TOL * \
+                    max(1.0, abs(x[i])):
+                return f"{self.c.state_names[i]} (start {start:.6g}, initial value {x[i]:.6g})"
+            return ""
+        name, _, start = self.eq(row).replace(" (start value)", "").partition(" = ")
+        try:
+            value = float(start)
+        except ValueError:  # a parameter expression: the difference says enough
+            value = None
+        r = residuals[row]
+        if abs(r) <= REDUNDANT_TOL * max(1.0, abs(value or 0.0)):
+            return ""
+        return f"{name} (start {start}, initial value " + (
+            f"{value + r:.6g})" if value is not None else f"differs by {r:.6g})")
 
     # solving -----------------------------------------------------------------------------
     def solve(self, x, match, fixed) -> np.ndarray:
