@@ -32,6 +32,14 @@ MAX_SWEEPS = 20  # turns of discrete solve and Newton before giving up
 SELECT_RANK = {"never": 0, "avoid": 1, "default": 2, "prefer": 3, "always": 4}
 
 
+NOTE_PREFIXES = ("the initial conditions are", "start values not used")
+
+
+def is_initialization_note(note: str) -> bool:
+    """Whether a result's note comes from here (pshev check shows only these)."""
+    return note.startswith(NOTE_PREFIXES)
+
+
 class Initializer:
     def __init__(self, compiled, fns, t0: float, strict: bool = False, discrete=None):
         self.c = compiled
@@ -81,7 +89,20 @@ class Initializer:
         match = self.plan(rest, free)
         x = self.solve(x, match, fixed)
         self.check_redundant(x, match, fixed, repeated + [k for k in rest if k not in match])
+        self.note_unused(x, self.lost(match))
         return x
+
+    def lost(self, match) -> list:
+        """Start rows that were tried but not used because other start rows took their
+        unknowns (not those that initial equations determine: their starts are guesses)."""
+        tried = getattr(self, "tried", ())
+        chosen = {col: row for row, col in match.items() if row in set(tried)}
+        out = []
+        for row in tried:
+            cols = [row[1]] if isinstance(row, tuple) else self.adj[row]
+            if row not in match and cols and all(c in chosen for c in cols):
+                out.append(row)
+        return out
 
     def apply_direct(self, x, required: int) -> tuple[dict, list]:
         """Fix the states of `x - <knowns> = 0` equations; (state -> equation, equations
@@ -121,7 +142,8 @@ class Initializer:
             self.refuse([i for i in free if i not in set(match.values())],
                         [k for k in rest if k not in match])
         else:
-            match = self.matching(rest, self.candidates(free), free)
+            self.tried = self.candidates(free)
+            match = self.matching(rest, self.tried, free)
             self.note_filled([r for r in match if r not in set(rest)])
         eqs = {k: i for k, i in match.items() if isinstance(k, int) and isinstance(i, int)}
         self.blocks = _block_triangular(list(eqs), self.adj, eqs)
@@ -194,6 +216,36 @@ class Initializer:
             "the initial conditions are under-specified; as OpenModelica and Dymola do, start "
             f"values complete them: {', '.join(parts)} (set `fixed = true` to make this "
             "explicit, or use --strict-init to refuse)")
+
+    def note_unused(self, x, rows) -> None:
+        """Explicit start values that could not be used and differ from the initial values
+        (they contradict the starts used, e.g. starts on both sides of a gear)."""
+        eqs = [k for k in rows if not isinstance(k, tuple)]
+        r = dict(zip(eqs, self.residuals(x, eqs))) if eqs else {}
+        parts = [p for p in (self.unused_text(x, row, r) for row in rows) if p]
+        if parts:
+            self.notes.append("start values not used, as they contradict the start values used: "
+                              + ", ".join(parts))
+
+    def unused_text(self, x, row, residuals) -> str:
+        """'name (start s, initial value v)' when the start differs, else ''."""
+        if isinstance(row, tuple):
+            i, given = row[1], getattr(self.c, "state_init", ())
+            start = float(self.fns["starts"]()[i])
+            if i < len(given) and given[i][0] and abs(x[i] - start) > REDUNDANT_TOL * \
+                    max(1.0, abs(x[i])):
+                return f"{self.c.state_names[i]} (start {start:.6g}, initial value {x[i]:.6g})"
+            return ""
+        name, _, start = self.eq(row).replace(" (start value)", "").partition(" = ")
+        try:
+            value = float(start)
+        except ValueError:  # a parameter expression: the difference says enough
+            value = None
+        r = residuals[row]
+        if abs(r) <= REDUNDANT_TOL * max(1.0, abs(value or 0.0)):
+            return ""
+        return f"{name} (start {start}, initial value " + (
+            f"{value + r:.6g})" if value is not None else f"differs by {r:.6g})")
 
     # solving -----------------------------------------------------------------------------
     def solve(self, x, match, fixed) -> np.ndarray:
