@@ -192,6 +192,19 @@ def _unterminated_comment(token):
     raise _LexProblem(token, "unterminated comment: this '/*' has no closing '*/'", width=2)
 
 
+def _check_unique(class_name: str, elements) -> None:
+    """Two components or nested classes of one name in one class are an error at the second."""
+    first: dict = {}
+    for e in elements:
+        if isinstance(e, (ast.Component, ast.ClassDef)):
+            if e.name in first:
+                where = first[e.name]
+                raise ParseError(f"'{e.name}' is declared twice in '{class_name}' (first at "
+                                 f"line {where.line})" if where else
+                                 f"'{e.name}' is declared twice in '{class_name}'", e.span)
+            first[e.name] = e.span
+
+
 def _shorten(text: str, width: int = 20) -> str:
     return text if len(text) <= width else f"{text[:8]}...{text[-8:]} ({len(text)} digits)"
 
@@ -728,6 +741,7 @@ class _ToAst:
             if kind == "algorithm":
                 statements = tuple(i for i in items if not isinstance(i, ast.Modification))
                 algorithms.append(ast.Algorithm(statements, flag, sec.span))
+        _check_unique(name, elements)
         return ast.ClassDef(name=name, kind=kind_tokens[-1].value, elements=tuple(elements),
                             equations=tuple(equations), initial_equations=tuple(initial_eqs),
                             algorithms=tuple(algorithms), expandable=expandable,
