@@ -7,10 +7,12 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import pkgutil
 import sys
 import time
 
+from pshev_dsl import outputs
 from pshev_dsl.diagnostics import PshevError, UsageError
 
 
@@ -78,14 +80,28 @@ def main(argv=None) -> int:
     try:
         if getattr(args, "plugin", None) is not None:
             return args.plugin.run(args)
-        return {"check": cmd_check, "flatten": cmd_flatten, "simulate": cmd_simulate}[
+        status = {"check": cmd_check, "flatten": cmd_flatten, "simulate": cmd_simulate}[
             args.command](args)
+        sys.stdout.flush()  # a closed pipe shows here, not at exit
+        return status
     except PshevError as err:
         print(err.render(), file=sys.stderr)
         return 2
+    except BrokenPipeError:  # `pshev flatten M | head`: the reader has gone; stop quietly
+        _silence_stdout()
+        return 1
     except KeyboardInterrupt:
         print("pshev: interrupted", file=sys.stderr)
         return 130
+
+
+def _silence_stdout() -> None:
+    """Point standard output at /dev/null, so that Python's flush at exit does not fail again."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError):
+        pass  # not a real file (captured output): nothing to flush at exit
 
 
 def cmd_check(args) -> int:
@@ -121,6 +137,8 @@ def cmd_flatten(args) -> int:
 def cmd_simulate(args) -> int:
     from pshev_dsl import api
     params = dict(_param(p) for p in args.param)
+    if args.out:
+        outputs.check_file(args.out)
     t0 = time.perf_counter()
     model = api.load(args.target, args.model)
     compiled = model.compiled(use_cache=not args.no_cache)
@@ -130,10 +148,11 @@ def cmd_simulate(args) -> int:
                          tolerance=args.tolerance, method=args.method, params=params or None,
                          progress=progress, event_points=args.event_points)
     if args.out:
-        res.to_csv(args.out, args.vars)
+        with outputs.writing(args.out):
+            res.to_csv(args.out, args.vars)
         print(f"wrote {args.out} ({len(res.time)} points)", file=sys.stderr)
     else:
-        res.to_csv(sys.stdout, args.vars)
+        _csv_to_stdout(res, args.vars)
     if args.stats:
         print(f"compile: {t_compile:.3f} s ({compiled.name})", file=sys.stderr)
         for line in res.stats.lines():
@@ -142,6 +161,18 @@ def cmd_simulate(args) -> int:
         for note in res.stats.notes:
             print(f"note: {note}", file=sys.stderr)
     return 0
+
+
+def _csv_to_stdout(res, patterns) -> None:
+    """The CSV on standard output (Result.to_csv writes to a named file only)."""
+    import tempfile
+    with tempfile.TemporaryDirectory(prefix="pshev-") as tmp:
+        path = f"{tmp}/result.csv"
+        with outputs.writing(path):
+            res.to_csv(path, patterns)
+        with open(path, encoding="utf-8") as f:
+            for line in f:
+                sys.stdout.write(line)
 
 
 def _param(text: str):

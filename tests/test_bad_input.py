@@ -72,3 +72,45 @@ def test_param_override_that_divides_by_zero(tmp_path, capsys):
                            "--stop", "0.01", "--out", str(tmp_path / "o.csv"))
     assert status == 2
     assert "computing 1.0/motor.J from the parameters divides by zero with motor.J = 0.0" in err
+
+
+FIRST = str(Path(__file__).resolve().parents[1] / "examples" / "first.pshev")
+SHORT = ["--stop", "0.002", "--interval", "0.001", "--quiet"]
+
+
+def test_simulate_without_out_writes_the_csv_to_stdout(capsys):
+    status, out, _ = check(capsys, "simulate", FIRST, *SHORT, "--vars", "load.w")
+    assert status == 0
+    assert out.splitlines()[0] == '"time","load.w"'
+    assert len(out.splitlines()) == 4
+
+
+def test_out_that_cannot_be_written(tmp_path, capsys):
+    a_file = tmp_path / "a.txt"
+    a_file.write_text("")
+    cases = {str(tmp_path / "missing" / "x.csv"): "the folder '%s' does not exist"
+             % (tmp_path / "missing"),
+             str(a_file / "x.csv"): "is a file, not a folder",
+             str(tmp_path): "is a folder; give the name of the file to write"}
+    if Path("/dev/full").exists():
+        cases["/dev/full"] = "cannot write '/dev/full': No space left on device"
+    for out, message in cases.items():
+        status, _, err = check(capsys, "simulate", FIRST, *SHORT, "--out", out)
+        assert status == 2 and message in err, (out, err)
+
+
+def test_mt_out_that_is_a_file(tmp_path, capsys):
+    a_file = tmp_path / "a.txt"
+    a_file.write_text("")
+    status, _, err = check(capsys, "mt", "--out", str(a_file))
+    assert status == 2
+    assert f"--out '{a_file}' is a file, not a folder" in err
+
+
+def test_flatten_into_a_closed_pipe():
+    import subprocess
+    import sys
+    # `true` reads nothing and exits at once, long before pshev has started up and writes
+    proc = subprocess.run(f"'{sys.executable}' -m pshev_dsl flatten '{FIRST}' | true",
+                          shell=True, capture_output=True, text=True, timeout=120)
+    assert "Traceback" not in proc.stderr and "BrokenPipe" not in proc.stderr, proc.stderr

@@ -5,6 +5,7 @@ import argparse
 import json
 import sys
 
+from pshev_dsl import outputs
 from pshev_dsl.diagnostics import UsageError
 
 NAME = "derive"
@@ -64,7 +65,8 @@ def run(args) -> int:
     else:
         text = _single(args)
     if args.out:
-        with open(args.out, "w", encoding="utf-8") as f:
+        outputs.check_file(args.out)
+        with outputs.writing(args.out), open(args.out, "w", encoding="utf-8") as f:
             f.write(text if text.endswith("\n") else text + "\n")
         print(f"wrote {args.out}", file=sys.stderr)
     else:

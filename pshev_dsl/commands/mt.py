@@ -3,9 +3,9 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 
+from pshev_dsl import outputs
 from pshev_dsl.diagnostics import UsageError
 
 NAME = "mt"
@@ -43,6 +43,7 @@ def run(args) -> int:
 
     strategies, case_names, dste = _selection(args, C)
     _check_numbers(args)
+    outputs.folder(args.out)  # before the study, which takes a while
     compiled = _compiled(C.MODEL)
     specs = study.default_specs(case_names, strategies, args.jset, args.seed)
     if dste:  # the observer check of Fig 16 runs with the full DCCS
@@ -51,9 +52,9 @@ def run(args) -> int:
                          start=args.start, stop=args.stop, arms_window=args.arms_window,
                          method=args.method)
     checks = _checks(runs)
-    os.makedirs(args.out, exist_ok=True)
-    csvs = [study.write_csv(r, args.out) for r in runs]
-    figures = [] if args.no_figures else _figures(runs, args.out)
+    with outputs.writing(args.out):
+        csvs = [study.write_csv(r, args.out) for r in runs]
+        figures = [] if args.no_figures else _figures(runs, args.out)
     if args.json:
         doc = report.as_json(runs, args.jset, args.arms_window)
         doc["checks"] = checks
