@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import sympy
+from sympy.printing.precedence import PRECEDENCE
 from sympy.printing.str import StrPrinter
 
 from .flatmodel import FlatModel, FlatVar
@@ -33,14 +34,16 @@ class ModelicaPrinter(StrPrinter):
             parts.append("else 0")
         return "(" + " ".join(parts) + ")"
 
+    # Modelica binds `or` loosest, then `and`, then `not`, then relations; sympy's levels:
+    # Or 20, And 30, Relational 35 (parenthesize wraps an argument at or below the level)
     def _print_And(self, expr):
-        return " and ".join(self.parenthesize(a, 10) for a in expr.args)
+        return " and ".join(self.parenthesize(a, PRECEDENCE["Or"]) for a in expr.args)
 
     def _print_Or(self, expr):
-        return " or ".join(self.parenthesize(a, 5) for a in expr.args)
+        return " or ".join(self.parenthesize(a, PRECEDENCE["Xor"]) for a in expr.args)
 
     def _print_Not(self, expr):
-        return f"not {self.parenthesize(expr.args[0], 15)}"
+        return f"not {self.parenthesize(expr.args[0], PRECEDENCE['And'])}"
 
     def _print_BooleanTrue(self, expr):
         return "true"
