@@ -105,26 +105,108 @@ def _silence_stdout() -> None:
 
 
 def cmd_check(args) -> int:
-    from pshev_dsl import api
-    from pshev_dsl.library import Library
+    """Each file: every non-partial model and block in it is flattened, analysed and (when it
+    has no unconnected top-level inputs) initialised; the other classes are checked where they
+    are used.  Errors are printed and the check goes on with the next class or file."""
     status = 0
     for file in args.files:
-        stored = Library().add_file(file)
-        names = [args.model] if args.model else api.find_candidates(stored)
-        for name in names:
-            try:
-                m = api.load(file, name)
-                causal, dae = m.causal(), m.dae()
-                start = dae.experiment.start_time
-                m.simulate(start=start, stop=start, progress=False)  # the initial problem
-                print(f"{file}: {m.qualname}: ok ({len(dae.equations)} equations, "
-                      f"{len(causal.states)} states, consistent initial values)")
-            except PshevError as err:
-                print(err.render(), file=sys.stderr)
-                status = 2
-        if not names:
-            print(f"{file}: parsed (no model or block to analyse)")
+        try:
+            status = max(status, _check_file(file, args.model))
+        except PshevError as err:
+            print(err.render(), file=sys.stderr)
+            status = 2
     return status
+
+
+def _check_file(file: str, model) -> int:
+    from pshev_dsl import api
+    from pshev_dsl.library import Library
+    library = Library()
+    stored = library.add_file(file)
+    as_library = stored.within is not None or _on_path(file, library.paths)
+    names = [model] if model else api.find_candidates(stored)
+    status = 0
+    for name in names:
+        try:
+            print(f"{file}: {_check_class(api.load(file, name), as_library)}")
+        except PshevError as err:
+            print(err.render(), file=sys.stderr)
+            status = 2
+    if not model:
+        print(f"{file}: {_what_was_checked(stored, len(names))}")
+    return status
+
+
+def _on_path(file: str, roots) -> bool:
+    from pathlib import Path
+    path = Path(file).resolve()
+    return any(path.is_relative_to(Path(r).resolve()) for r in roots)
+
+
+def _check_class(m, as_library: bool) -> str:
+    """Check one model or block; what was found, in words.  A class of a library file (one
+    with `within`, or on the library path) is checked as a part: unconnected inputs, connectors
+    that get their equations where the class is used, and parameters given there are not
+    errors (it must still be balanced)."""
+    try:
+        return _check_model(m, skip_inputs=as_library)
+    except PshevError as err:
+        reason = _as_part(m, err) if as_library else None
+        if reason is None:
+            raise
+        return f"{m.qualname}: ok as a library class ({reason})"
+
+
+def _check_model(m, skip_inputs: bool) -> str:
+    causal, dae = m.causal(), m.dae()
+    found = f"{len(dae.equations)} equations, {len(causal.states)} states"
+    inputs = [v.name for v in m.flat().variables if v.top_input]
+    if inputs and skip_inputs:  # its inputs get values only where it is used
+        shown = ", ".join(inputs[:4]) + (", ..." if len(inputs) > 4 else "")
+        return (f"{m.qualname}: ok ({found}; initial values not checked: unconnected "
+                f"input{'s' * (len(inputs) > 1)} {shown})")
+    start = dae.experiment.start_time
+    m.simulate(start=start, stop=start, progress=False)  # the initial problem
+    return f"{m.qualname}: ok ({found}, consistent initial values)"
+
+
+def _as_part(m, err) -> str | None:
+    """Why `err` is no error for a library class, or None if it is one."""
+    from pshev_dsl.diagnostics import InitializationError, ModifierError, StructureError
+    if isinstance(err, ModifierError) and "has no value" in err.message:
+        return f"not analysed on its own: {err.message.split(':')[0]}, to be given where it is used"
+    singular = isinstance(err, StructureError) and "structurally singular" in err.message
+    if not (singular or isinstance(err, InitializationError)):
+        return None
+    flows = [e.origin for e in m.flat().equations
+             if e.text.startswith("unconnected flow:") and e.origin.count(".") == 1]
+    connectors = sorted({o.split(".")[0] for o in flows})
+    if not connectors:
+        return None
+    n = len(m.dae().equations)
+    return (f"{n} equations, balanced; the flows of {', '.join(connectors)} are set where "
+            "it is connected")
+
+
+def _what_was_checked(stored, n_checked: int) -> str:
+    """'3 models and blocks checked; not on their own: 2 partial classes, 1 connector'."""
+    from pshev_dsl import ast
+    counts: dict = {}
+
+    def visit(cls):
+        if cls.partial or cls.kind not in ("model", "block"):
+            kind = "partial class" if cls.partial else cls.kind
+            counts[kind] = counts.get(kind, 0) + 1
+        for el in cls.elements:
+            if isinstance(el, ast.ClassDef):
+                visit(el)
+
+    for cls in stored.classes:
+        visit(cls)
+    others = ", ".join(f"{n} {k}{'es' if k.endswith('s') and n > 1 else 's' * (n > 1)}"
+                       for k, n in sorted(counts.items()))
+    head = f"{n_checked} model{'s' * (n_checked != 1)}/block{'s' * (n_checked != 1)} checked"
+    return head + (f"; checked only where used: {others}" if others else "")
 
 
 def cmd_flatten(args) -> int:

@@ -55,7 +55,7 @@ def test_division_by_zero_in_an_equation_names_the_variable(tmp_path, capsys):
                                 "  y = 1/a;\nend M;\n")
     status, _, err = check(capsys, "check", path)
     assert status == 2
-    assert "computing 'y' = 1.0/a from the parameters divides by zero with a = 0" in err
+    assert "computing 'y' = 1.0/a divides by zero with a = 0" in err
 
 
 def test_parameter_too_large_for_a_real(tmp_path, capsys):
@@ -71,7 +71,7 @@ def test_param_override_that_divides_by_zero(tmp_path, capsys):
     status, _, err = check(capsys, "simulate", str(first), "--param", "motor.J=0", "--quiet",
                            "--stop", "0.01", "--out", str(tmp_path / "o.csv"))
     assert status == 2
-    assert "computing 1.0/motor.J from the parameters divides by zero with motor.J = 0.0" in err
+    assert "computing 1.0/motor.J divides by zero with motor.J = 0.0" in err
 
 
 FIRST = str(Path(__file__).resolve().parents[1] / "examples" / "first.pshev")
@@ -114,3 +114,35 @@ def test_flatten_into_a_closed_pipe():
     proc = subprocess.run(f"'{sys.executable}' -m pshev_dsl flatten '{FIRST}' | true",
                           shell=True, capture_output=True, text=True, timeout=120)
     assert "Traceback" not in proc.stderr and "BrokenPipe" not in proc.stderr, proc.stderr
+
+
+MODELS = Path(__file__).resolve().parents[1] / "models"
+
+
+def test_check_a_library_file(capsys):
+    status, out, _ = check(capsys, "check", str(MODELS / "Blocks" / "Math.pshev"))
+    assert status == 0
+    assert "Blocks.Math.Division: ok (1 equations, 0 states; initial values not checked: " \
+           "unconnected inputs u1, u2)" in out
+    assert out.splitlines()[-1].endswith("6 models/blocks checked; checked only where used: "
+                                         "1 package")
+
+
+def test_check_library_components_with_connectors(capsys):
+    status, out, _ = check(capsys, "check", str(MODELS / "Rotational" / "Sources.pshev"),
+                           str(MODELS / "Electrical" / "Analog" / "Basic.pshev"))
+    assert status == 0
+    assert "Electrical.Analog.Basic.Resistor: ok as a library class (6 equations, balanced; " \
+           "the flows of n, p are set where it is connected)" in out
+    assert "ConstantTorque: ok as a library class (not analysed on its own: parameter " \
+           "'tau_constant' has no value, to be given where it is used)" in out
+
+
+def test_a_users_component_file_is_still_checked_as_a_model(tmp_path, capsys):
+    """Outside the library path the same class is a model to simulate: singular on its own."""
+    text = (MODELS / "Electrical" / "Analog" / "Basic.pshev").read_text()
+    path = model_file(tmp_path, text.replace("within Electrical.Analog;", "").replace(
+        "package Basic", "package MyBasic").replace("end Basic;", "end MyBasic;").replace(
+        "extends Interfaces.", "extends Electrical.Analog.Interfaces."))
+    status, _, err = check(capsys, "check", path, "--model", "Resistor")
+    assert status == 2 and "structurally singular" in err, err

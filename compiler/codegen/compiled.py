@@ -129,9 +129,16 @@ class CompiledModel:
         """`bind` with the parameters of `knowns` fixed: binder(knowns) -> the functions;
         what depends on parameters only is computed once (a rebind at an event is cheap)."""
         try:
-            return self.namespace()["bind_parameters"](knowns)
+            bind = self.namespace()["bind_parameters"](knowns)
         except (ArithmeticError, ValueError) as e:
             raise _value_error(self, e) from None
+
+        def checked_bind(values):
+            try:
+                return bind(values)
+            except (ArithmeticError, ValueError) as e:
+                raise _value_error(self, e) from None
+        return checked_bind
 
 
 _REAL_MAX = sys.float_info.max
@@ -141,15 +148,16 @@ _WHAT = {ZeroDivisionError: "divides by zero", OverflowError: "gives a number to
 
 def _value_error(compiled: CompiledModel, e: Exception) -> Exception:
     """A division by zero (or overflow, or math domain error) in the generated code that
-    computes the parameters, as a SimulationError naming what was being computed and the
-    parameter values it used; other exceptions are returned unchanged."""
+    computes from the knowns (parameters, inputs, discrete values), as a SimulationError
+    naming what was being computed and the values it used; other exceptions are returned
+    unchanged."""
     frame, lineno = _generated_frame(compiled, e)
     what = _WHAT.get(type(e)) or ("is outside the domain of a function (such as sqrt or log "
                                   "of a negative number)" if "math domain" in str(e) else None)
     if frame is None or what is None:
         return e
     line = compiled.source.splitlines()[lineno - 1]
-    names = compiled.parameter_names
+    names = compiled.parameter_names + compiled.discrete_names  # the knowns vector
     used = [f"{names[int(i)]} = {frame.f_locals[f'p{i}']!r}"
             for i in dict.fromkeys(re.findall(r"\bp(\d+)\b", line.split("=", 1)[-1]))
             if f"p{i}" in frame.f_locals and int(i) < len(names)]
@@ -160,7 +168,7 @@ def _value_error(compiled: CompiledModel, e: Exception) -> Exception:
 
 def _what_was_computed(compiled: CompiledModel, line: str) -> str:
     """A generated line `p3 = ...` (a parameter's binding) or `v0 = ...  # y` in words."""
-    names = compiled.parameter_names
+    names = compiled.parameter_names + compiled.discrete_names
     own = re.match(r"\s*p(\d+) = ", line)
     if own:
         i = int(own.group(1))
@@ -169,7 +177,7 @@ def _what_was_computed(compiled: CompiledModel, line: str) -> str:
                   if int(m.group(1)) < len(names) else m.group(0),
                   line.split("=", 1)[-1].partition("#")[0].strip())
     target = f"'{line.rpartition('#')[2].strip()}' = " if "#" in line else ""
-    return f"computing {target}{expr} from the parameters"
+    return f"computing {target}{expr}"
 
 
 def _generated_frame(compiled: CompiledModel, e: Exception):
