@@ -7,10 +7,12 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import pkgutil
 import sys
 import time
 
+from pshev_dsl import outputs
 from pshev_dsl.diagnostics import PshevError, SimulationError, UsageError
 
 
@@ -87,41 +89,136 @@ def main(argv=None) -> int:
     try:
         if getattr(args, "plugin", None) is not None:
             return args.plugin.run(args)
-        return {"check": cmd_check, "flatten": cmd_flatten, "simulate": cmd_simulate}[
+        status = {"check": cmd_check, "flatten": cmd_flatten, "simulate": cmd_simulate}[
             args.command](args)
+        sys.stdout.flush()  # a closed pipe shows here, not at exit
+        return status
     except PshevError as err:
         print(err.render(), file=sys.stderr)
         return 2
+    except BrokenPipeError:  # `pshev flatten M | head`: the reader has gone; stop quietly
+        _silence_stdout()
+        return 1
     except KeyboardInterrupt:
         print("pshev: interrupted", file=sys.stderr)
         return 130
 
 
+def _silence_stdout() -> None:
+    """Point standard output at /dev/null, so that Python's flush at exit does not fail again."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError):
+        pass  # not a real file (captured output): nothing to flush at exit
+
+
 def cmd_check(args) -> int:
-    from compiler.runtime.initialization import is_initialization_note
-    from pshev_dsl import api
-    from pshev_dsl.library import Library
+    """Each file: every non-partial model and block in it is flattened, analysed and (when it
+    has no unconnected top-level inputs) initialised; the other classes are checked where they
+    are used.  Errors are printed and the check goes on with the next class or file."""
     status = 0
     for file in args.files:
-        stored = Library().add_file(file)
-        names = [args.model] if args.model else api.find_candidates(stored)
-        for name in names:
-            try:
-                m = api.load(file, name)
-                causal, dae = m.causal(), m.dae()
-                start = dae.experiment.start_time
-                res = m.simulate(start=start, stop=start, progress=False,  # the initial problem
-                                 strict_init=args.strict_init)
-                print(f"{file}: {m.qualname}: ok ({len(dae.equations)} equations, "
-                      f"{len(causal.states)} states, consistent initial values)")
-                for note in filter(is_initialization_note, res.stats.notes):
-                    print(f"  note: {note}")
-            except PshevError as err:
-                print(err.render(), file=sys.stderr)
-                status = 2
-        if not names:
-            print(f"{file}: parsed (no model or block to analyse)")
+        try:
+            status = max(status, _check_file(file, args.model, args.strict_init))
+        except PshevError as err:
+            print(err.render(), file=sys.stderr)
+            status = 2
     return status
+
+
+def _check_file(file: str, model, strict_init: bool = False) -> int:
+    from pshev_dsl import api
+    from pshev_dsl.library import Library
+    library = Library()
+    stored = library.add_file(file)
+    as_library = stored.within is not None or _on_path(file, library.paths)
+    names = [model] if model else api.find_candidates(stored)
+    status = 0
+    for name in names:
+        try:
+            print(f"{file}: {_check_class(api.load(file, name), as_library, strict_init)}")
+        except PshevError as err:
+            print(err.render(), file=sys.stderr)
+            status = 2
+    if not model:
+        print(f"{file}: {_what_was_checked(stored, len(names))}")
+    return status
+
+
+def _on_path(file: str, roots) -> bool:
+    from pathlib import Path
+    path = Path(file).resolve()
+    return any(path.is_relative_to(Path(r).resolve()) for r in roots)
+
+
+def _check_class(m, as_library: bool, strict_init: bool = False) -> str:
+    """Check one model or block; what was found, in words.  A class of a library file (one
+    with `within`, or on the library path) is checked as a part: unconnected inputs, connectors
+    that get their equations where the class is used, and parameters given there are not
+    errors (it must still be balanced)."""
+    try:
+        return _check_model(m, skip_inputs=as_library, strict_init=strict_init)
+    except PshevError as err:
+        reason = _as_part(m, err) if as_library else None
+        if reason is None:
+            raise
+        return f"{m.qualname}: ok as a library class ({reason})"
+
+
+def _check_model(m, skip_inputs: bool, strict_init: bool = False) -> str:
+    causal, dae = m.causal(), m.dae()
+    found = f"{len(dae.equations)} equations, {len(causal.states)} states"
+    inputs = [v.name for v in m.flat().variables if v.top_input]
+    if inputs and skip_inputs:  # its inputs get values only where it is used
+        shown = ", ".join(inputs[:4]) + (", ..." if len(inputs) > 4 else "")
+        return (f"{m.qualname}: ok ({found}; initial values not checked: unconnected "
+                f"input{'s' * (len(inputs) > 1)} {shown})")
+    start = dae.experiment.start_time
+    from compiler.runtime.initialization import is_initialization_note
+    res = m.simulate(start=start, stop=start, progress=False,  # the initial problem
+                     strict_init=strict_init)
+    notes = "".join(f"\n  note: {n}" for n in filter(is_initialization_note, res.stats.notes))
+    return f"{m.qualname}: ok ({found}, consistent initial values){notes}"
+
+
+def _as_part(m, err) -> str | None:
+    """Why `err` is no error for a library class, or None if it is one."""
+    from pshev_dsl.diagnostics import InitializationError, ModifierError, StructureError
+    if isinstance(err, ModifierError) and "has no value" in err.message:
+        return f"not analysed on its own: {err.message.split(':')[0]}, to be given where it is used"
+    singular = isinstance(err, StructureError) and "structurally singular" in err.message
+    if not (singular or isinstance(err, InitializationError)):
+        return None
+    flows = [e.origin for e in m.flat().equations
+             if e.text.startswith("unconnected flow:") and e.origin.count(".") == 1]
+    connectors = sorted({o.split(".")[0] for o in flows})
+    if not connectors:
+        return None
+    n = len(m.dae().equations)
+    return (f"{n} equations, balanced; the flows of {', '.join(connectors)} are set where "
+            "it is connected")
+
+
+def _what_was_checked(stored, n_checked: int) -> str:
+    """'3 models and blocks checked; not on their own: 2 partial classes, 1 connector'."""
+    from pshev_dsl import ast
+    counts: dict = {}
+
+    def visit(cls):
+        if cls.partial or cls.kind not in ("model", "block"):
+            kind = "partial class" if cls.partial else cls.kind
+            counts[kind] = counts.get(kind, 0) + 1
+        for el in cls.elements:
+            if isinstance(el, ast.ClassDef):
+                visit(el)
+
+    for cls in stored.classes:
+        visit(cls)
+    others = ", ".join(f"{n} {k}{'es' if k.endswith('s') and n > 1 else 's' * (n > 1)}"
+                       for k, n in sorted(counts.items()))
+    head = f"{n_checked} model{'s' * (n_checked != 1)}/block{'s' * (n_checked != 1)} checked"
+    return head + (f"; checked only where used: {others}" if others else "")
 
 
 def cmd_flatten(args) -> int:
@@ -134,6 +231,8 @@ def cmd_flatten(args) -> int:
 def cmd_simulate(args) -> int:
     from pshev_dsl import api
     params = dict(_param(p) for p in args.param)
+    if args.out:
+        outputs.check_file(args.out)
     t0 = time.perf_counter()
     model = api.load(args.target, args.model)
     compiled = model.compiled(use_cache=not args.no_cache)
@@ -164,10 +263,23 @@ def cmd_simulate(args) -> int:
 def _write(res, args, what: str) -> None:
     """The result as CSV to --out (with a line saying so) or to stdout."""
     if args.out:
-        res.to_csv(args.out, args.vars)
+        with outputs.writing(args.out):
+            res.to_csv(args.out, args.vars)
         print(f"wrote {args.out} ({len(res.time)} points){what}", file=sys.stderr)
     else:
-        res.to_csv(sys.stdout, args.vars)
+        _csv_to_stdout(res, args.vars)
+
+
+def _csv_to_stdout(res, patterns) -> None:
+    """The CSV on standard output (Result.to_csv writes to a named file only)."""
+    import tempfile
+    with tempfile.TemporaryDirectory(prefix="pshev-") as tmp:
+        path = f"{tmp}/result.csv"
+        with outputs.writing(path):
+            res.to_csv(path, patterns)
+        with open(path, encoding="utf-8") as f:
+            for line in f:
+                sys.stdout.write(line)
 
 
 def _param(text: str):

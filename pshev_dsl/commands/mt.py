@@ -3,9 +3,8 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import sys
 
+from pshev_dsl import outputs
 from pshev_dsl.diagnostics import UsageError
 
 NAME = "mt"
@@ -58,7 +57,7 @@ def run(args) -> int:
     strategies, case_names, dste = _selection(args, C)
     _check_numbers(args)
     overrides = _overrides(args.param)
-    _check_out(args.out)
+    outputs.folder(args.out)  # before the study, which takes a while
     compiled = _compiled(C.MODELS[args.plant])
     _check_names(compiled, overrides)
     if args.speeds or args.all:
@@ -78,17 +77,17 @@ def run(args) -> int:
     sweep = [r for r in every if r.spec.tag.startswith("_j")]
     gains = [r for r in every if r.spec.tag.startswith("_L")]
     checks = _checks(runs)
-    os.makedirs(args.out, exist_ok=True)
-    csvs = [study.write_csv(r, args.out) for r in every]
-    figures = [] if args.no_figures else _figures(runs, args.out)
-    if sweep and not args.no_figures:
-        from compiler.mt import figures as F
+    with outputs.writing(args.out):
+        csvs = [study.write_csv(r, args.out) for r in every]
+        figures = [] if args.no_figures else _figures(runs, args.out)
+        if sweep and not args.no_figures:
+            from compiler.mt import figures as F
 
-        figures.append(F.fig_jset_sweep(sweep, args.out))
-    if gains and not args.no_figures:
-        from compiler.mt import figures as F
+            figures.append(F.fig_jset_sweep(sweep, args.out))
+        if gains and not args.no_figures:
+            from compiler.mt import figures as F
 
-        figures.append(F.fig_dste_gain(gains, args.out, gain[3:]))
+            figures.append(F.fig_dste_gain(gains, args.out, gain[3:]))
     if args.json:
         doc = report.as_json(runs, args.jset, args.arms_window)
         doc["checks"] = checks
@@ -156,11 +155,6 @@ def _check_names(compiled, overrides) -> None:
         if known and name not in known:
             raise UsageError(f"--param {name}: no such parameter of the scenario (try v_kmh, "
                              "t_MT, j_set, persons, slope, noise_seed, noise)")
-
-
-def _check_out(out: str) -> None:
-    if os.path.exists(out) and not os.path.isdir(out):
-        raise UsageError(f"--out {out}: exists and is not a folder")
 
 
 def _compiled(model):
