@@ -287,8 +287,13 @@ def test_wheel_speed_observer_is_the_exact_zoh_discretization_with_the_sensor_co
     assert close(r["wso.w_B"], wB, 1e-9)
 
 
-def test_dste_first_order_hold_update_and_its_large_gain_limit():
-    r = run("Observers", 0.05)
+@pytest.mark.parametrize("gain", [None, (-67.76280894302181, -18.028739301666462)],
+                         ids=["committed gain", "paper-criterion gain"])
+def test_dste_first_order_hold_update_and_its_large_gain_limit(gain):
+    """The exact update at the committed gain (L*G = 250 1/s) and at the gain of the paper's
+    criterion (60), L*G*Ts ~ 2e4, where it becomes a backward difference."""
+    params = {} if gain is None else {"dste.gain.l1": gain[0], "dste.gain.l2": gain[1]}
+    r = run("Observers", 0.05, params=params)
     t, ts = r.time, 1e-3
     g = {n: float(r[f"dste.gain.{n}"][0]) for n in ("l1", "l2", "G1", "G2", "T_TI_nom", "I_R", "I_L", "k_TI")}
     LG = g["l1"] * g["G1"] + g["l2"] * g["G2"]
@@ -307,6 +312,9 @@ def test_dste_first_order_hold_update_and_its_large_gain_limit():
         eta[k] = ex * eta[k - 1] + c0 * u[k - 1] + c1 * (u[k] - u[k - 1])
     z = eta + (B1 + g["l1"]) * x1 + (g["l2"] - B1) * x2
     assert close(r["dste.T_TI_hat"], Tn * z, 1e-9)
+    if gain is None:
+        assert 0.2 < LG * ts < 0.3
+        return
     # LG*Ts ~ 2e4: the estimate is L*(dy/dt - F)/LG with the backward difference of y
     dy1, dy2 = np.diff(x1) / ts, np.diff(x2) / ts
     limit = Tn * (g["l1"] * (dy1 - F1[1:]) + g["l2"] * (dy2 - F2[1:]) + A1 * (x1 - x2)[1:]) / LG

@@ -136,16 +136,11 @@ class CompiledModel:
         """`bind` with the parameters of `knowns` fixed: binder(knowns) -> the functions;
         what depends on parameters only is computed once (a rebind at an event is cheap)."""
         try:
-            bind = self.namespace()["bind_parameters"](knowns)
+            return self.namespace()["bind_parameters"](knowns)
         except (ArithmeticError, ValueError) as e:
             raise _value_error(self, e) from None
-
-        def checked_bind(values):
-            try:
-                return bind(values)
-            except (ArithmeticError, ValueError) as e:
-                raise _value_error(self, e) from None
-        return checked_bind
+        # a failure of the returned bind (at a rebind, from discrete values) is the runtime's
+        # to report: it names the equation, its source line and the time (runtime/failures.py)
 
 
 _REAL_MAX = sys.float_info.max
