@@ -39,3 +39,6 @@ def test_robertson_is_within_ten_times_the_tolerance(method, reference):
     if method is None:
         assert res.stats.method != "DOPRI5"
         assert any("switched" in n for n in res.stats.notes), res.stats.notes
+    # without state relations the implicit methods keep their long steps (no bound by the
+    # output interval: 500 points, far fewer steps)
+    assert res.stats.steps < 250, res.stats.steps
