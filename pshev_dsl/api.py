@@ -101,6 +101,45 @@ class Model:
         from compiler.runtime import simulate
         return simulate(self.compiled(), **options)
 
+    def descriptions(self) -> dict:
+        """{variable name: 'description [unit]'} from the declarations, for result files; kept
+        beside the compiled model, so that a cache hit does not parse the sources again."""
+        key = self.compiled().key
+        path = _cache_dir() / "descriptions" / f"{key}.json"
+        try:
+            return json.loads(path.read_text())
+        except (OSError, ValueError):
+            pass
+        texts = {v.name: _described(v) for v in self.flat().variables}
+        texts = {n: t for n, t in texts.items() if t}
+        try:
+            path.parent.mkdir(mode=0o700, parents=True, exist_ok=True)
+            path.write_text(json.dumps(texts))
+        except OSError:
+            pass  # a cache that cannot be written only costs time
+        return texts
+
+    def __repr__(self) -> str:
+        try:
+            name = self.qualname
+        except Exception:  # a repr never fails: the class cannot be resolved
+            name = self.model_arg or "?"
+        where = f" from {self.target}" if self.target != name else ""
+        compiled = self._stages.get("compiled")
+        size = (f", {compiled.n_states} states, {len(compiled.output_names)} variables, "
+                f"{len(compiled.parameter_names)} parameters") if compiled else ""
+        return f"<Model {name}{where}{size}>"
+
+    def _repr_html_(self) -> str:
+        """The variable table of the flat model: name, kind, unit, start or value, text."""
+        from compiler.runtime.tables import html_table
+        rows = [(v.name, _kind(v), v.unit, _start(v), v.description)
+                for v in self.flat().variables]
+        shown = rows[:HTML_ROWS]
+        return html_table(f"model {self.qualname}: {len(rows)} variables",
+                          ("variable", "kind", "unit", "start / value", "description"),
+                          shown, len(rows) - len(shown))
+
     def _source_key(self) -> str:
         from compiler.codegen.cache import toolchain_digest
         spec = {"v": VERSION, "toolchain": toolchain_digest(), "target": os.path.abspath(self.target)
@@ -108,6 +147,24 @@ class Model:
                 "model": self.model_arg, "path": os.environ.get("PSHEV_PATH", ""),
                 "extra": [str(p) for p in (self.path or [])]}
         return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:32]
+
+
+HTML_ROWS = 200  # variables shown by Model._repr_html_
+
+
+def _described(v) -> str:
+    return f"{v.description} [{v.unit}]" if v.unit else v.description
+
+
+def _kind(v) -> str:
+    kind = v.variability if v.variability != "continuous" else ""
+    kind = " ".join(k for k in (kind, v.causality, "flow" if v.flow else "") if k)
+    return kind or "continuous"
+
+
+def _start(v) -> str:
+    value = v.binding if v.binding is not None else v.start
+    return "" if value is None else str(value)
 
 
 # ---------------------------------------------------------------------- choosing a class

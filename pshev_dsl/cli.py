@@ -38,7 +38,8 @@ def _simulate_options(p):
                    "or LSODA")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="override a parameter (repeatable)")
-    p.add_argument("--out", help="write the result as CSV to this file")
+    p.add_argument("--out", help="write the result to this file: the Dymola/OpenModelica "
+                   "result layout if it ends in .mat, else CSV")
     p.add_argument("--vars", nargs="+", metavar="PATTERN", help="glob patterns of variables")
     p.add_argument("--quiet", action="store_true", help="no progress bar and no notes")
     p.add_argument("--stats", action="store_true", help="print solver statistics")
@@ -247,9 +248,9 @@ def cmd_simulate(args) -> int:
     except SimulationError as err:  # the rows up to the failure, marked partial
         partial = getattr(err, "partial", None)
         if partial is not None:
-            _write(partial, args, " (partial: the run failed, see the error below)")
+            _write(partial, args, " (partial: the run failed, see the error below)", model)
         raise
-    _write(res, args, "")
+    _write(res, args, "", model)
     if args.stats:
         print(f"compile: {t_compile:.3f} s ({compiled.name})", file=sys.stderr)
         for line in res.stats.lines():
@@ -260,11 +261,13 @@ def cmd_simulate(args) -> int:
     return 0
 
 
-def _write(res, args, what: str) -> None:
-    """The result as CSV to --out (with a line saying so) or to stdout."""
+def _write(res, args, what: str, model=None) -> None:
+    """The result to --out (.mat, else CSV; with a line saying so) or as CSV to stdout."""
     if args.out:
+        mat = args.out.lower().endswith(".mat")
+        texts = model.descriptions() if mat and model is not None else None
         with outputs.writing(args.out):
-            res.to_csv(args.out, args.vars)
+            res.save(args.out, args.vars, texts) if mat else res.to_csv(args.out, args.vars)
         print(f"wrote {args.out} ({len(res.time)} points){what}", file=sys.stderr)
     else:
         _csv_to_stdout(res, args.vars)

@@ -2,12 +2,25 @@
 from __future__ import annotations
 
 import difflib
-import fnmatch
+import functools
+import re
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from pshev_dsl.diagnostics import UsageError
+
+
+def matches(name: str, pattern: str) -> bool:
+    """Glob matching of variable names: `*` any text, `?` one character, and everything else
+    literal, brackets too (`J[4].w` is the element, `J[*].w` every element; case-sensitive)."""
+    return name == pattern or _glob(pattern).fullmatch(name) is not None
+
+
+@functools.lru_cache(maxsize=256)
+def _glob(pattern: str):
+    return re.compile("".join(".*" if c == "*" else "." if c == "?" else re.escape(c)
+                              for c in pattern), re.DOTALL)
 
 
 class UnknownVariable(UsageError, KeyError):
@@ -80,16 +93,42 @@ class Result:
         return len(self.time)
 
     def select(self, patterns=None) -> tuple:
-        """Names matching any of the glob patterns (fnmatch, case-sensitive), in result order."""
+        """Names matching any of the patterns (`matches`), in result order."""
         if not patterns:
             return self.names
         chosen = set()
         for pat in patterns:
-            hits = [n for n in self.names if fnmatch.fnmatchcase(n, pat)]
+            hits = [n for n in self.names if matches(n, pat)]
             if not hits and pat != "time":
                 raise UsageError(f"no variable matches '{pat}'")
             chosen.update(hits)
         return tuple(n for n in self.names if n in chosen)
+
+    def save(self, path, patterns=None, descriptions=None) -> None:
+        """Write the result to `path`: `.csv` (to_csv) or `.mat` (the Dymola/OpenModelica
+        layout, compiler/runtime/matfile.py; `descriptions` maps names to their text)."""
+        suffix = str(path).lower().rsplit(".", 1)[-1] if "." in str(path) else ""
+        if suffix == "mat":
+            from compiler.runtime import matfile
+            matfile.write(self, path, patterns, descriptions)
+        elif suffix == "csv":
+            self.to_csv(path, patterns)
+        else:
+            raise UsageError(f"cannot write '{path}': the name must end in .csv or .mat")
+
+    def __repr__(self) -> str:
+        span = f"t = {self.time[0]:g} .. {self.time[-1]:g}" if len(self.time) else "no points"
+        partial = ", partial" if self.stats.partial else ""
+        return (f"<Result: {len(self.time)} points, {span}, {len(self.names)} variables, "
+                f"{len(self.parameters)} parameters, method {self.stats.method or '?'}"
+                f"{partial}>")
+
+    def _repr_html_(self) -> str:
+        """A table: each variable's first, last, smallest and largest value (notebooks)."""
+        from compiler.runtime.tables import html_table
+        rows = [(n, *_summary(self[n])) for n in self.names[:HTML_ROWS]]
+        more = len(self.names) - len(rows)
+        return html_table(repr(self), ("variable", "first", "last", "min", "max"), rows, more)
 
     def to_csv(self, path, patterns=None) -> None:
         """Write "time" and the selected variables, one row per output point, to a path or
@@ -103,6 +142,15 @@ class Result:
             return
         with open(path, "w", encoding="utf-8", newline="") as f:
             _write_rows(f, header, data)
+
+
+HTML_ROWS = 200  # variables shown by _repr_html_
+
+
+def _summary(v) -> tuple:
+    if not len(v):
+        return ("", "", "", "")
+    return tuple(f"{x:.6g}" for x in (v[0], v[-1], np.min(v), np.max(v)))
 
 
 def _write_rows(f, header: str, data) -> None:
