@@ -102,22 +102,39 @@ class Model:
         return simulate(self.compiled(), **options)
 
     def descriptions(self) -> dict:
-        """{variable name: 'description [unit]'} from the declarations, for result files; kept
-        beside the compiled model, so that a cache hit does not parse the sources again."""
-        key = self.compiled().key
-        path = _cache_dir() / "descriptions" / f"{key}.json"
+        """{variable name: 'description [unit]'} from the declarations, for result files."""
+        return self._declared()["descriptions"]
+
+    def interface(self) -> tuple:
+        """(the top-level inputs, the top-level outputs): names, in declaration order."""
+        d = self._declared()
+        return tuple(d["inputs"]), tuple(d["outputs"])
+
+    def linearize(self, at=None, steady=False, inputs=None, outputs=None, params=None,
+                  method=None):
+        """compiler.linearize.linearize at time `at` (or a steady state near it); inputs and
+        outputs default to the top-level `input` and `output` variables."""
+        from compiler.linearize import linearize
+        top_in, top_out = self.interface()
+        return linearize(self.compiled(), top_in if inputs is None else inputs,
+                         top_out if outputs is None else outputs, at=at, steady=steady,
+                         params=params, method=method)
+
+    def _declared(self) -> dict:
+        """What the declarations say beyond the compiled model, kept beside it in the cache
+        (a cache hit then does not parse the sources again)."""
+        path = _cache_dir() / "declared" / f"{self.compiled().key}.json"
         try:
             return json.loads(path.read_text())
         except (OSError, ValueError):
             pass
-        texts = {v.name: _described(v) for v in self.flat().variables}
-        texts = {n: t for n, t in texts.items() if t}
+        found = _declarations(self.flat())
         try:
             path.parent.mkdir(mode=0o700, parents=True, exist_ok=True)
-            path.write_text(json.dumps(texts))
+            path.write_text(json.dumps(found))
         except OSError:
             pass  # a cache that cannot be written only costs time
-        return texts
+        return found
 
     def __repr__(self) -> str:
         try:
@@ -150,6 +167,14 @@ class Model:
 
 
 HTML_ROWS = 200  # variables shown by Model._repr_html_
+
+
+def _declarations(flat) -> dict:
+    top = [v for v in flat.variables if "." not in v.name.split("[")[0]]
+    texts = {v.name: _described(v) for v in flat.variables}
+    return {"descriptions": {n: t for n, t in texts.items() if t},
+            "inputs": [v.name for v in flat.variables if v.top_input],
+            "outputs": [v.name for v in top if v.causality == "output"]}
 
 
 def _described(v) -> str:
