@@ -65,7 +65,7 @@ def linearize(compiled, inputs=(), outputs=(), at=None, steady=False, params=Non
               method=None) -> Linearization:
     """The linearisation of `compiled` at time `at` (default: the start time); see the module."""
     slots = _input_slots(compiled, inputs)
-    point = _Point(compiled, at, params, method)
+    point = OperatingPoint(compiled, at, params, method)
     if steady:
         point.make_steady()
     A = point.jacobian()
@@ -101,8 +101,8 @@ def _output_column(compiled, name: str):
     raise UsageError(f"the model has no variable '{name}' to use as an output")
 
 
-class _Point:
-    """The operating point (t, x, knowns) and the functions bound at it."""
+class OperatingPoint:
+    """The operating point (t, x, knowns) and the functions bound at it: `rhs(x)`, `jacobian()`."""
 
     def __init__(self, compiled, at, params, method):
         from compiler.runtime.events import Events
