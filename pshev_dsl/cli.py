@@ -56,8 +56,20 @@ def _strict_init(p):
                         "checked, with a note: docs/initialization.md)")
 
 
+EXIT_CODES = """exit status:
+  0    success
+  1    standard output was closed early (a pipe into `head`): output cut short; or an
+       internal error (a traceback: please report it)
+  2    a user error: bad options, a model that does not parse, flatten or analyse, a run
+       that fails (`file:line:col: error: ...` or `pshev: error: ...` on standard error)
+  130  interrupted (Ctrl-C)"""
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="pshev", description="Compile and simulate .pshev models.")
+    from pshev_dsl import __version__
+    parser = _Parser(prog="pshev", description="Compile and simulate .pshev models.",
+                     epilog=EXIT_CODES, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--version", action="version", version=f"pshev {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     p = sub.add_parser("check", help="parse and analyse models; report problems")
     p.add_argument("files", nargs="+")
