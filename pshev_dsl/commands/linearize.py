@@ -84,7 +84,7 @@ def _matrix(name: str, M, rows, cols) -> list:
     lines = [f"{name} ({M.shape[0]} x {M.shape[1]}):"]
     if M.size:
         width = max([len(r) for r in rows] + [1])
-        lines.append(" " * (width + 2) + "  ".join(f"{c[:12]:>12}" for c in cols))
+        lines.append(" " * (width + 2) + "  ".join(f"{c[-12:]:>12}" for c in cols))
         lines += [f"  {r:<{width}}" + "  ".join(f"{v:12.5g}" for v in row)
                   for r, row in zip(rows, M)]
     return lines
