@@ -123,7 +123,11 @@ class Model:
     def _declared(self) -> dict:
         """What the declarations say beyond the compiled model, kept beside it in the cache
         (a cache hit then does not parse the sources again)."""
-        path = _cache_dir() / "declared" / f"{self.compiled().key}.json"
+        self.compiled()
+        sources = _sources_digest(self._source_key())
+        if sources is None:  # not cached (no source index entry): nothing to keep it beside
+            return _declarations(self.flat())
+        path = _cache_dir() / "declared" / f"{sources}.json"
         try:
             return json.loads(path.read_text())
         except (OSError, ValueError):
@@ -272,6 +276,18 @@ def _load_by_source(key: str, roots=()):
         note(f"the cache index entry {index} is damaged; compiled the model again")
         return None
     return load_cached(compiled_key) if isinstance(compiled_key, str) else None
+
+
+def _sources_digest(key: str) -> str | None:
+    """A digest of the source files (and their contents) of the index entry `key`, or None:
+    what the declarations depend on, descriptions included (the compiled key does not change
+    when only a description does)."""
+    try:
+        entry = json.loads((_cache_dir() / "index" / f"{key}.json").read_text())
+        deps = json.dumps(entry["deps"], sort_keys=True)
+    except (OSError, ValueError, TypeError, KeyError):
+        return None
+    return hashlib.sha256(f"{key}{deps}".encode()).hexdigest()[:32]
 
 
 def _store_source_index(key: str, files, roots, compiled) -> None:

@@ -3,6 +3,7 @@ the matrix order and type codes OpenModelica's reader requires; bracketed --vars
 from __future__ import annotations
 
 import struct
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -88,3 +89,15 @@ def test_save_by_suffix_and_unknown_suffix(tmp_path):
     with pytest.raises(UsageError, match="must end in .csv or .mat"):
         res.save(tmp_path / "x.txt")
     assert repr(res).startswith("<Result: ") and "<table>" in res._repr_html_()
+
+
+def test_descriptions_follow_an_edit_of_the_source(tmp_path):
+    """Descriptions are kept beside the compiled model, keyed by the sources' contents: an
+    edit of a description alone (the compiled model stays the same) shows in the next file."""
+    src = tmp_path / "m.pshev"
+    text = (Path(model_path("two_inertia.pshev"))).read_text()
+    for label in ("Speed of inertia 2", "Load speed"):
+        src.write_text(text.replace("Speed of inertia 2", label))
+        out = tmp_path / "m.mat"
+        assert main(["simulate", str(src), "--stop", "0.1", "--quiet", "--out", str(out)]) == 0
+        assert DyMat.DyMatFile(str(out)).description("w_load") == label
