@@ -280,8 +280,8 @@ def _load_by_source(key: str, roots=()):
 
 def _sources_digest(key: str) -> str | None:
     """A digest of the source files (and their contents) of the index entry `key`, or None:
-    what the declarations depend on, descriptions included (the compiled key does not change
-    when only a description does)."""
+    what the declarations depend on, descriptions included (whether or not the compiled
+    model's key changes with them)."""
     try:
         entry = json.loads((_cache_dir() / "index" / f"{key}.json").read_text())
         deps = json.dumps(entry["deps"], sort_keys=True)

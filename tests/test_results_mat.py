@@ -92,8 +92,8 @@ def test_save_by_suffix_and_unknown_suffix(tmp_path):
 
 
 def test_descriptions_follow_an_edit_of_the_source(tmp_path):
-    """Descriptions are kept beside the compiled model, keyed by the sources' contents: an
-    edit of a description alone (the compiled model stays the same) shows in the next file."""
+    """Descriptions are cached keyed by the sources' contents: an edit of a description
+    alone shows in the next file."""
     src = tmp_path / "m.pshev"
     text = (Path(model_path("two_inertia.pshev"))).read_text()
     for label in ("Speed of inertia 2", "Load speed"):
