@@ -1,7 +1,7 @@
 """Linearisation of a compiled model about an operating point: dx = A dx + B du, dy = C dx + D du.
 
 A is the generated symbolic Jacobian of the right-hand side (compiler/codegen/jacobian.py),
-evaluated at the point. B, C and D come from central differences of the generated functions:
+evaluated at the point (central differences of the rhs for a model compiled without one). B, C and D come from central differences of the generated functions:
 B and D perturb each input in the knowns vector (the functions are bound again), C perturbs
 each state; the step is STEP times the larger of the value and its nominal (1 for inputs),
 which for smooth functions leaves an error of order STEP^2 relative.
@@ -113,6 +113,8 @@ class OperatingPoint:
         t = start if at is None else float(at)
         if t < start:
             raise UsageError(f"--at {t:g} is before the start time {start:g}")
+        if t == start and method is None:  # initialization only: no native code to load
+            method = "LSODA"
         res = simulate(compiled, start=start, stop=t, params=params, progress=False,
                        method=method, interval=(t - start) or None)
         self.t = float(res.time[-1])
