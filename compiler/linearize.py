@@ -4,7 +4,10 @@ A is the generated symbolic Jacobian of the right-hand side (compiler/codegen/ja
 evaluated at the point (central differences of the rhs for a model compiled without one). B, C and D come from central differences of the generated functions:
 B and D perturb each input in the knowns vector (the functions are bound again), C perturbs
 each state; the step is STEP times the larger of the value and its nominal (1 for inputs),
-which for smooth functions leaves an error of order STEP^2 relative.
+which for smooth functions leaves an error of order STEP^2 relative. Values that the
+generated code finds by Newton iteration (the pendulum's y from its rod constraint) carry the
+solver's tolerance divided by the step into C and D: with STEP = 1e-6 that was 1.5e-7
+relative, with 1e-5 it is 4e-11 (tests/test_linearize.py).
 
 The operating point is the state the model reaches at time `at` (a simulation from the start;
 `at` = start is the consistent initial state), or, `steady=True`, a state near it where the
@@ -20,7 +23,7 @@ import numpy as np
 
 from pshev_dsl.diagnostics import UsageError
 
-STEP = 1e-6  # relative step of the central differences
+STEP = 1e-5  # relative step of the central differences (~ eps^(1/3): truncation ~1e-10)
 STEADY_TOL = 1e-9  # |rhs| at a steady state, relative to the scale of the states' rates
 
 

@@ -106,3 +106,28 @@ def test_api_linearize_defaults_to_the_interface():
     lin = m.linearize(outputs=["w_load"])
     assert lin.as_dict()["u"] == [2.0] and lin.D.shape == (1, 1)
     assert "<Model TwoInertia" in repr(m) and "<table>" in m._repr_html_()
+
+
+def test_index_reduced_pendulum_at_a_time_and_at_rest(capsys):
+    """The Cartesian pendulum (index 3; states x, vx): at t = 0.7 s A and C equal the
+    derivatives of the closed form der(vx) = -x (vx^2 + vy^2 - g y) / L^2 with
+    y = -sqrt(L^2 - x^2), vy = -x vx / y; at rest (--steady) the poles are +-j sqrt(g/L)."""
+    import sympy
+    L, g = 1.2, 9.81
+    path = model_path("pendulum.pshev")
+    assert main(["linearize", path, "--at", "0.7", "--json", "--outputs", "y,vy"]) == 0
+    lin = json.loads(capsys.readouterr().out)
+    x, vx = sympy.symbols("x vx")
+    y = -sympy.sqrt(L**2 - x**2)
+    vy = -x * vx / y
+    a = -x * (vx**2 + vy**2 - g * y) / L**2
+    at = {x: lin["x"][0], vx: lin["x"][1]}
+    assert abs(lin["x"][0]) > 0.1 and abs(lin["x"][1]) > 0.5  # a point away from rest
+    grad = lambda e: [float(sympy.diff(e, s).subs(at)) for s in (x, vx)]  # noqa: E731
+    np.testing.assert_allclose(lin["A"], [[0, 1], grad(a)], rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(lin["C"], [grad(y), grad(vy)], rtol=1e-8, atol=1e-10)
+    assert main(["linearize", path, "--steady", "--json"]) == 0
+    rest = json.loads(capsys.readouterr().out)
+    np.testing.assert_allclose(rest["x"], [0, 0], atol=1e-12)
+    np.testing.assert_allclose(sorted(p[1] for p in rest["poles"]),
+                               [-np.sqrt(g / L), np.sqrt(g / L)], rtol=1e-12)
