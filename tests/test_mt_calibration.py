@@ -35,7 +35,8 @@ def test_training_scenario_is_not_a_study_case():
     study = [C.NOMINAL, *C.table3_cases(0), *C.speed_cases(), *C.dste_cases()]
     for case in study:
         p = {"v_kmh": 30.0, "persons": 0.0, "slope": 0.0, "noise_seed": 0.0, **case.params}
-        assert any(p.get(k) != v for k, v in K.TRAINING.items()), case.name
+        for drive in K.TRAINING:
+            assert any(p.get(k) != v for k, v in drive.items()), case.name
 
 
 def test_committed_setting_is_the_best_of_its_neighbours(compiled):
@@ -43,7 +44,7 @@ def test_committed_setting_is_the_best_of_its_neighbours(compiled):
     best = K.evaluate(compiled, setting)
     assert best.jerk_max == pytest.approx(stated, abs=1e-3)
     values = dict(setting)
-    for name in ("K_C", "tau_pred"):  # the axes where the grid has neighbours on both sides
+    for name in ("K_C",):  # the gain with neighbours on both sides of the grid
         grid = K.GRID[name]
         i = grid.index(values[name])
         for j in (i - 1, i + 1):

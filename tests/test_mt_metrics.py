@@ -63,3 +63,16 @@ def test_metrics_of_a_run_and_improvement():
 def test_uniform_grid_required():
     with pytest.raises(ValueError):
         M.running_rms(np.array([0.0, 1e-3, 3e-3]), np.zeros(3))
+
+
+def test_felt_jerk_keeps_the_band_and_drops_khz_vibration():
+    """a = 0.5 sin(2 pi 10 t) + 0.05 sin(2 pi 2000 t): the raw jerk max is ~0.05*2 pi*2000 +
+    0.5*2 pi*10 = 660 m/s^3, the felt one the 10 Hz line's 31.4 m/s^3 (Butterworth gain at
+    10 Hz: 1 - 1e-4)."""
+    import math
+
+    from compiler.mt.metrics import felt_jerk_max
+
+    t = np.arange(0, 1.0, 1e-4)
+    a = 0.5 * np.sin(2 * math.pi * 10 * t) + 0.05 * np.sin(2 * math.pi * 2000 * t)
+    assert felt_jerk_max(t, a, 0.2) == pytest.approx(0.5 * 2 * math.pi * 10, rel=2e-3)

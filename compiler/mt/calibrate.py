@@ -14,13 +14,16 @@ from __future__ import annotations
 import itertools
 from dataclasses import dataclass
 
-TRAINING = {"v_kmh": 40.0, "persons": 2.0, "slope": 0.02, "noise_seed": 101.0}
+TRAINING = ({"v_kmh": 40.0, "persons": 2.0, "slope": 0.02, "noise_seed": 101.0},
+            {"v_kmh": 25.0, "persons": 4.0, "slope": 0.05, "noise_seed": 202.0})
 
+# The grid. An earlier, wider search on the first drive alone (K_R 0/0.25/0.5, K_C
+# 0/0.3/0.6/0.9, tau_lead 0/2.8 ms; docs/mt.md) never picked K_R = 0.5, K_C below 0.6 or a lead.
 GRID = {
     "rippleModel": (0.0, 1.0),
-    "K_R": (0.0, 0.25, 0.5),
-    "K_C": (0.0, 0.3, 0.6, 0.9),
-    "tau_lead": (0.0, 2.8e-3),
+    "K_R": (0.0, 0.25),
+    "K_C": (0.6, 0.9, 1.2),
+    "tau_lead": (0.0,),
     "tau_pred": (0.0, 2.4e-3),
 }
 
@@ -41,16 +44,20 @@ def settings(grid=GRID):
 
 
 def evaluate(compiled, setting, stop=None, t_from=3.5) -> Trial:
+    """The worst |jerk| max of TCRL-ADFC over the training drives."""
     import numpy as np
 
     from compiler.runtime import simulate
 
-    params = {"strategy": 3.0, **{k: float(v) for k, v in TRAINING.items()},
-              **{PARAMETER_OF[n]: float(v) for n, v in setting}}
-    res = simulate(compiled, interval=1e-3, tolerance=1e-6, stop=stop, params=params,
-                   progress=False)
-    m = res.time >= t_from
-    return Trial(setting, float(np.max(np.abs(res["plant.jerk"][m]))))
+    worst = 0.0
+    for drive in TRAINING:
+        params = {"strategy": 3.0, **{k: float(v) for k, v in drive.items()},
+                  **{PARAMETER_OF[n]: float(v) for n, v in setting}}
+        res = simulate(compiled, interval=1e-3, tolerance=1e-6, stop=stop, params=params,
+                       progress=False)
+        m = res.time >= t_from
+        worst = max(worst, float(np.max(np.abs(res["plant.jerk"][m]))))
+    return Trial(setting, worst)
 
 
 def calibrate(compiled, grid=GRID, progress=None) -> list[Trial]:
@@ -67,8 +74,8 @@ def record_text(best: Trial) -> str:
     lines = [
         "within PSHEV.DCCS;",
         "// Written by `python -m compiler.mt.calibrate` (the rule in its docstring): the ADFC and",
-        "// TCRL settings with the least |jerk| max of TCRL-ADFC on the training scenario",
-        f"// {TRAINING} (not a study case); |jerk| max there {best.jerk_max:.3f} m/s^3.",
+        "// TCRL settings with the least worst-drive |jerk| max of TCRL-ADFC on the training",
+        f"// drives {TRAINING} (not study cases); |jerk| max there {best.jerk_max:.3f} m/s^3.",
         'record Calibration "ADFC and TCRL settings from the training scenario"',
     ]
     for name, value in best.setting:

@@ -24,6 +24,7 @@ class RunMetrics:
     t_arms_max: float
     t_from: float
     arms_window: float
+    jerk_felt: float = float("nan")  # m/s^3, max |d/dt| of the acceleration band-limited to 100 Hz
 
 
 def wd_sos(fs: float):
@@ -73,7 +74,8 @@ def run_metrics(time, jerk, acc, t_from: float, window: float = ARMS_WINDOW) -> 
     i = int(np.argmax(np.where(sel, aj, -1.0)))
     a = arms(time, acc, window)
     k = int(np.argmax(np.where(sel, a, -1.0)))
-    return RunMetrics(float(aj[i]), float(time[i]), float(a[k]), float(time[k]), t_from, window)
+    return RunMetrics(float(aj[i]), float(time[i]), float(a[k]), float(time[k]), t_from, window,
+                      felt_jerk_max(time, acc, t_from))
 
 
 def improvement(reference: float, value: float) -> float:
@@ -163,3 +165,20 @@ def mt_duration(time, w_eng, t_mt: float, w_target: float = 1200 * np.pi / 30,
     (nan if it does not within the run)."""
     sel = np.nonzero((time >= t_mt) & (np.asarray(w_eng) >= share * w_target))[0]
     return float(time[sel[0]] - t_mt) if len(sel) else float("nan")
+
+
+FELT_BAND = 100.0  # Hz: the upper band limit of ISO 2631-1's W_d weighting
+
+
+def felt_jerk_max(time, acc, t_from: float, band: float = FELT_BAND) -> float:
+    """max |d/dt a_b| from t_from on, a_b the acceleration through a zero-phase second-order
+    Butterworth low-pass at `band` (filtfilt): the jerk a passenger can feel, without the
+    kHz vibration a compliant gearset sends through the stiff drive-shaft model."""
+    from scipy import signal
+
+    dt = _uniform_step(time)
+    b, a = signal.butter(2, band * 2 * dt)
+    ab = signal.filtfilt(b, a, np.asarray(acc, dtype=float))
+    jb = np.gradient(ab, time)
+    sel = time >= t_from - 1e-12
+    return float(np.max(np.abs(jb[sel])))

@@ -14,6 +14,7 @@ class Row:
     jerk_max: float
     t_jerk_max: float
     arms_max: float
+    jerk_felt: float  # m/s^3, of the acceleration band-limited to 100 Hz
     vs_bc: float | None  # % improvement of |jerk| max against BC of the same case
     vs_tcrl: float | None  # % improvement of |jerk| max against TCRL of the same case
     wall: float
@@ -30,7 +31,7 @@ def table(runs) -> list[Row]:
         vs_tc = (improvement(tc.metrics.jerk_max, r.metrics.jerk_max)
                  if tc and name == "TCRL-ADFC" else None)
         rows.append(Row(case, name, r.metrics.jerk_max, r.metrics.t_jerk_max, r.metrics.arms_max,
-                        vs_bc, vs_tc, r.wall, r.simulated))
+                        r.metrics.jerk_felt, vs_bc, vs_tc, r.wall, r.simulated))
     return rows
 
 
@@ -43,9 +44,11 @@ def text(runs, j_set: float, arms_window: float) -> str:
     lines = [f"Table 4 analogue (preset jerk j_set = {j_set:g} m/s^3; metrics from the MT "
              f"request t = {C.T_MT:g} s to the end of the run)",
              f"  |jerk| max: largest |d2v/dt2| of the vehicle; A_RMS max: largest ISO 2631-1 "
-             f"running RMS (W_d weighting, tau = {arms_window:g} s) of the vehicle acceleration",
+             f"running RMS (W_d weighting, tau = {arms_window:g} s) of the vehicle acceleration; "
+             f"<=100 Hz: |jerk| max of the acceleration band-limited to 100 Hz",
              ""]
-    head = (f"  {'case':<9}{'strategy':<11}{'|jerk| max':>12}{'at t':>8}{'A_RMS max':>12}"
+    head = (f"  {'case':<9}{'strategy':<11}{'|jerk| max':>12}{'at t':>8}{'<=100 Hz':>10}"
+            f"{'A_RMS max':>12}"
             f"{'vs BC':>10}{'vs TCRL':>10}{'paper |jerk|':>14}{'paper vs BC':>13}"
             f"{'paper vs TCRL':>15}")
     lines += [head, "  " + "-" * (len(head) - 2)]
@@ -55,7 +58,8 @@ def text(runs, j_set: float, arms_window: float) -> str:
         pb = _pct(C.PAPER.improvement_vs_bc.get(row.strategy)) if paper else ""
         pt = _pct(C.PAPER.improvement_vs_tcrl) if paper and row.strategy == "TCRL-ADFC" else ""
         lines.append(f"  {row.case:<9}{row.strategy:<11}{row.jerk_max:>10.2f}  "
-                     f"{row.t_jerk_max:>7.3f}{row.arms_max:>12.4f}{_pct(row.vs_bc):>10}"
+                     f"{row.t_jerk_max:>7.3f}{row.jerk_felt:>10.2f}{row.arms_max:>12.4f}"
+                     f"{_pct(row.vs_bc):>10}"
                      f"{_pct(row.vs_tcrl):>10}{pj:>14}{pb:>13}{pt:>15}")
     lines.append("  units: |jerk| m/s^3, t s, A_RMS m/s^2; the paper prints no A_RMS values")
     return "\n".join(lines)
