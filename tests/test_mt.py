@@ -37,7 +37,7 @@ def test_jerk_ordering_bc_tcrl_adfc(nominal):
 
 
 def test_the_controllers_improve_on_the_baseline_by_what_docs_mt_md_measures(nominal):
-    """Realistic sensors: TCRL 51 % better than BC, TCRL-ADFC 55 % (measured 95.9 / 47.0 /
+    """Realistic sensors: TCRL 48 % better than BC, TCRL-ADFC 53 % (measured 92.0 / 48.0 /
     42.9 m/s^3); the bound is the estimate's lag against the 40 Hz ripple (docs/mt.md)."""
     j = {s: r.metrics.jerk_max for s, r in nominal.items()}
     assert improvement(j["BC"], j["TCRL"]) >= 40
@@ -45,7 +45,7 @@ def test_the_controllers_improve_on_the_baseline_by_what_docs_mt_md_measures(nom
 
 
 @pytest.mark.xfail(strict=True, reason="not met with realistic sensors: the observers' lag at "
-                   "the 40 Hz firing ripple bounds the ADFC (docs/mt.md, section 7)")
+                   "the 40 Hz firing ripple bounds the ADFC (docs/mt.md, section 0)")
 def test_targets_of_the_issue_on_the_nominal_case(nominal):
     """TCRL-ADFC within 10 % of j_set, improvements at least the paper's (Table 4)."""
     j = {s: r.metrics.jerk_max for s, r in nominal.items()}

@@ -17,9 +17,9 @@ def compiled():
     return api.load(C.MODEL).compiled()
 
 
-@pytest.mark.xfail(strict=True, reason="with the realistic sensors the GA's DSTE gain (L*G*Ts ~ 2e4) "
-                   "makes the observer a backward difference of the estimated speeds: 165 % and "
-                   "36 % errors (docs/mt.md, section 7); the noise-aware gain is open")
+@pytest.mark.xfail(strict=True, reason="with the realistic sensors the DSTE's input T_Rg_hat carries "
+                   "the noise and lag of the motors' reaction-torque estimates: 49 % and 12 % "
+                   "errors with the noise-aware gain (docs/mt.md, section 0)")
 @pytest.mark.parametrize("case", C.dste_cases(), ids=lambda c: c.name)
 def test_dste_estimate_within_3_percent_of_the_maximum_drive_shaft_torque(compiled, case):
     run = study.run_one(compiled, study.RunSpec(case, 3, 7.0))
