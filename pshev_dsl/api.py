@@ -29,11 +29,15 @@ def load(target: str, model: str | None = None, path: list | None = None) -> "Mo
 
 
 class Model:
-    def __init__(self, target: str, model: str | None = None, path: list | None = None):
+    def __init__(self, target: str, model: str | None = None, path: list | None = None,
+                 modifiers: dict | None = None, tables: dict | None = None):
         self.target, self.model_arg, self.path = str(target), model, path
+        self.modifiers = dict(modifiers or {})  # structural parameter values: re-flattened
+        self.tables = dict(tables or {})  # top-level input name -> (times, values)
         self._library = None
         self._qualname = None
         self._stages: dict = {}
+        self._meta = None  # {"inputs": undriven top-level inputs, "structural": names}
 
     # ------------------------------------------------------------------ resolution
     @property
@@ -65,7 +69,9 @@ class Model:
     def flat(self):
         if "flat" not in self._stages:
             from compiler.flatten import flatten
-            self._stages["flat"] = flatten(self.library, self.qualname)
+            from compiler.flatten.inputs import drive_inputs
+            flat = flatten(self.library, self.qualname, modifiers=self.modifiers)
+            self._stages["flat"] = drive_inputs(flat, self.tables)
         return self._stages["flat"]
 
     def dae(self):
@@ -86,20 +92,69 @@ class Model:
             return self._stages["compiled"]
         key = self._source_key() if use_cache else None
         roots = self.library.paths
-        hit = _load_by_source(key, roots) if key else None
+        hit, self._meta = _load_by_source(key, roots) if key else (None, None)
         if hit is None:
             from compiler.codegen import compile_causal
             hit = compile_causal(self.causal(), use_cache=use_cache)
+            self._meta = self._flat_meta()
             if key:
-                _store_source_index(key, self.library.files_used(), roots, hit)
+                _store_source_index(key, self.library.files_used(), roots, hit, self._meta)
         self._stages["compiled"] = hit
         return hit
 
-    def simulate(self, **options):
+    def meta(self) -> dict:
+        """{"inputs": the undriven top-level inputs, "structural": the parameters the
+        structure depends on (array sizes, conditions, Evaluate=true)}."""
+        if self._meta is None:
+            self.compiled()
+        if self._meta is None:
+            self._meta = self._flat_meta()
+        return self._meta
+
+    def _flat_meta(self) -> dict:
+        flat = self.flat()
+        return {"inputs": [v.name for v in flat.variables if v.top_input],
+                "structural": [v.name for v in flat.variables if v.structural]}
+
+    def simulate(self, inputs=None, **options):
         """Simulate; options as `compiler.runtime.simulate` (start, stop, interval, tolerance,
-        method, params, progress, event_points, strict_init)."""
+        method, params, progress, event_points, strict_init). `inputs` drives top-level
+        inputs: name -> (times, values) or a function of time (pshev_dsl/inputs.py). A
+        parameter in `params` that the structure depends on is applied by flattening and
+        compiling again for its value (cached like any model)."""
         from compiler.runtime import simulate
-        return simulate(self.compiled(), **options)
+        model, options = self._variant(inputs, options)
+        res = simulate(model.compiled(), **options)
+        undriven = model.meta()["inputs"]
+        if undriven:
+            res.stats.notes.append(_undriven_note(undriven))
+        return res
+
+    def _variant(self, inputs, options: dict):
+        """The model to run for these inputs and structural parameter values, and the options
+        left for the runtime."""
+        params = dict(options.get("params") or {})
+        structural = set(self.meta()["structural"]) if params else set()
+        mods = {k: _structural_value(k, v) for k, v in params.items() if k in structural}
+        if not mods and not inputs:
+            return self, options
+        from pshev_dsl.inputs import tables
+        rest = {k: v for k, v in params.items() if k not in mods}
+        options = {**options, "params": rest or None}
+        tabs = self.tables
+        if inputs:
+            start, stop = self._span_of_run(options)
+            tabs = {**tabs, **tables(inputs, start, stop)}
+        model = Model(self.target, self.model_arg, self.path, {**self.modifiers, **mods}, tabs)
+        model._library, model._qualname = self._library, self._qualname
+        return model, options
+
+    def _span_of_run(self, options: dict):
+        e_start, e_stop, _, _ = self.compiled().experiment
+        start = options.get("start")
+        stop = options.get("stop")
+        return (e_start if start is None else float(start),
+                e_stop if stop is None else float(stop))
 
     def _source_key(self) -> str:
         from compiler.codegen.cache import toolchain_digest
@@ -107,6 +162,11 @@ class Model:
                 if os.path.isfile(self.target) else self.target,
                 "model": self.model_arg, "path": os.environ.get("PSHEV_PATH", ""),
                 "extra": [str(p) for p in (self.path or [])]}
+        if self.modifiers:
+            spec["modifiers"] = sorted((k, repr(v)) for k, v in self.modifiers.items())
+        if self.tables:
+            from pshev_dsl.inputs import digest
+            spec["inputs"] = digest(self.tables)
         return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:32]
 
 
@@ -173,12 +233,26 @@ def _folders_state(roots) -> list:
     return out
 
 
+def _undriven_note(names) -> str:
+    shown = ", ".join(names[:6]) + (", ..." if len(names) > 6 else "")
+    return (f"top-level input{'s' * (len(names) > 1)} {shown} not driven: held at the start "
+            "value (0 if none); drive them with --input FILE.csv or simulate(inputs=...)")
+
+
+def _structural_value(name: str, value):
+    """A structural parameter's new value as the modifier flattening takes (bool or number)."""
+    if isinstance(value, (bool, int, float)):
+        return value
+    raise UsageError(f"parameter '{name}' needs a number or a Boolean, not {value!r}")
+
+
 def _load_by_source(key: str, roots=()):
+    """(the compiled model, its meta) from the source-level cache, or (None, None)."""
     index = _cache_dir() / "index" / f"{key}.json"
     try:
         entry = json.loads(index.read_text())
     except OSError:
-        return None
+        return None, None
     except ValueError:
         entry = None
     from compiler.codegen.cache import load_cached, note
@@ -188,16 +262,19 @@ def _load_by_source(key: str, roots=()):
         compiled_key = entry["compiled"] if fresh else None
     except (TypeError, KeyError, ValueError):  # not the entry this module writes
         note(f"the cache index entry {index} is damaged; compiled the model again")
-        return None
-    return load_cached(compiled_key) if isinstance(compiled_key, str) else None
+        return None, None
+    hit = load_cached(compiled_key) if isinstance(compiled_key, str) else None
+    meta = entry.get("meta")
+    return (hit, meta) if hit is not None and isinstance(meta, dict) else (None, None)
 
 
-def _store_source_index(key: str, files, roots, compiled) -> None:
+def _store_source_index(key: str, files, roots, compiled, meta=None) -> None:
     index = _cache_dir() / "index"
     try:
         index.mkdir(mode=0o700, parents=True, exist_ok=True)
         deps = [(str(f), _file_digest(str(f))) for f in files]
-        entry = {"deps": deps, "folders": _folders_state(roots), "compiled": compiled.key}
+        entry = {"deps": deps, "folders": _folders_state(roots), "compiled": compiled.key,
+                 "meta": meta}
         tmp = index / f"{key}.json.tmp{os.getpid()}"
         tmp.write_text(json.dumps(entry))
         tmp.replace(index / f"{key}.json")

@@ -37,7 +37,11 @@ def _simulate_options(p):
                    "else LSODA), DOPRI5 (compiled, numba), RK45, RK23, DOP853, BDF, Radau "
                    "or LSODA")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
-                   help="override a parameter (repeatable)")
+                   help="override a parameter (repeatable); a structural one (an array "
+                   "size, a condition, Evaluate=true) recompiles the model for its value")
+    p.add_argument("--input", metavar="FILE.csv",
+                   help="drive top-level inputs from a CSV file: a header 'time,u,...', then "
+                   "rows; linear between rows, held outside them")
     p.add_argument("--out", help="write the result as CSV to this file")
     p.add_argument("--vars", nargs="+", metavar="PATTERN", help="glob patterns of variables")
     p.add_argument("--quiet", action="store_true", help="no progress bar and no notes")
@@ -231,6 +235,10 @@ def cmd_flatten(args) -> int:
 def cmd_simulate(args) -> int:
     from pshev_dsl import api
     params = dict(_param(p) for p in args.param)
+    inputs = None
+    if args.input:
+        from pshev_dsl.inputs import read_csv
+        inputs = read_csv(args.input)
     if args.out:
         outputs.check_file(args.out)
     t0 = time.perf_counter()
@@ -241,7 +249,7 @@ def cmd_simulate(args) -> int:
     try:
         res = model.simulate(start=args.start, stop=args.stop, interval=args.interval,
                              tolerance=args.tolerance, method=args.method,
-                             params=params or None, progress=progress,
+                             params=params or None, inputs=inputs, progress=progress,
                              event_points=args.event_points,
                              strict_init=args.strict_init)
     except SimulationError as err:  # the rows up to the failure, marked partial
@@ -286,10 +294,12 @@ def _param(text: str):
     name, sep, value = text.partition("=")
     if not sep:
         raise UsageError(f"--param needs NAME=VALUE, got '{text}'")
+    if value.strip() in ("true", "false"):
+        return name.strip(), value.strip() == "true"
     try:
         return name.strip(), float(value)
     except ValueError:
-        raise UsageError(f"--param {name}: '{value}' is not a number") from None
+        raise UsageError(f"--param {name}: '{value}' is not a number, true or false") from None
 
 
 if __name__ == "__main__":

@@ -17,19 +17,22 @@ from .connections import connection_equations
 from .context import STATE_SELECT, Flattener
 from .equations import EquationBuilder, source_text
 from .flatmodel import FlatEquation, FlatModel, FlatVar
-from .instance import Env, Node
-from .modification import EMPTY
+from .instance import Env, Node, check_mod_names
+from .modification import EMPTY, root_modification
 from .scope import Registry, top_scope
 
 SIMULATABLE = ("model", "block", "class")
 
 
-def flatten(library, qualname: str, span=None) -> FlatModel:
-    """Instantiate `qualname` and return its flat model."""
+def flatten(library, qualname: str, span=None, modifiers=None) -> FlatModel:
+    """Instantiate `qualname` and return its flat model. `modifiers` (dotted name -> bool or
+    number) modify the model as `M(name = value)` would, so structural parameters take them."""
     scope = top_scope(Registry(library), qualname, span)
     _check_simulatable(scope, qualname, span)
     ctx = Flattener(scope.library)
     root = Node("", None, scope, None, EMPTY, ast.Prefixes(), None, ctx=ctx)
+    root.mod = root_modification(modifiers, Env(root, scope))
+    check_mod_names(root)
     structured, scalars = _instantiate(root)
     builder = EquationBuilder(ctx)
     for node in structured:
@@ -110,7 +113,7 @@ def _flat_var(ctx: Flattener, node: Node, root: Node, when_targets: set):
         start=attrs.get("start"), fixed=_fixed(ctx, node),
         nominal=attrs.get("nominal"), min=attrs.get("min"), max=attrs.get("max"),
         unit=attrs.get("unit") or "", state_select=_state_select(attrs.get("stateSelect"), node),
-        binding=binding, structural=node.symbol in ctx.structural,
+        binding=binding, structural=node.symbol in ctx.structural or _evaluate(node),
         top_input=(node.prefixes.causality == "input" and node.parent is root and eq is None
                    and binding is None),
         description=node.decl.description if node.decl is not None else "",
@@ -131,6 +134,18 @@ def _attribute(ctx, node, name):
     if name in NUMERIC_ATTRIBUTES:  # scaling and bounds: values at the parameter defaults
         return ctx.to_python(value, sub.value.expr, structural=False)
     return value
+
+
+def _evaluate(node) -> bool:
+    """A parameter declared with annotation(Evaluate = true): fixed when compiled."""
+    ann = node.decl.annotation if node.decl is not None else None
+    if ann is None or node.prefixes.variability != "parameter":
+        return False
+    for arg in ann.arguments:
+        value = getattr(getattr(arg, "modification", None), "value", None)
+        if getattr(arg, "name", None) == "Evaluate" and isinstance(value, ast.Boolean):
+            return value.value
+    return False
 
 
 def _fixed(ctx, node):

@@ -88,3 +88,12 @@ def element_of(mod: Mod, index: tuple) -> Mod:
         value = replace(value, index=value.index + index)
     subs = {k: element_of(v, index) if not v.each else v for k, v in mod.subs.items()}
     return Mod(value, subs, mod.each, mod.final, mod.span)
+
+
+def root_modification(values, env) -> Mod:
+    """The modification `M(a = 1, b.c = false)` of a top-level model, from name -> value."""
+    subs: dict = {}
+    for name, value in sorted((values or {}).items()):
+        literal = ast.Boolean(value) if isinstance(value, bool) else ast.Number(value)
+        _insert(subs, name.split("."), Mod(Binding(literal, env)), None)
+    return Mod(None, subs) if subs else EMPTY
