@@ -135,6 +135,7 @@ class Model:
         left for the runtime."""
         params = dict(options.get("params") or {})
         structural = set(self.meta()["structural"]) if params else set()
+        structural -= set(self.compiled().constant_names) if structural else set()
         mods = {k: _structural_value(k, v) for k, v in params.items() if k in structural}
         if not mods and not inputs:
             return self, options
