@@ -364,6 +364,15 @@ class Import:
 
 
 @dataclass(frozen=True)
+class EnumLiteral:
+    """One literal of `type E = enumeration(a "description", b)`; its value is its ordinal."""
+
+    name: str
+    description: str = ""
+    span: Optional[Span] = _SPAN
+
+
+@dataclass(frozen=True)
 class ClassDef:
     """A class of any restriction.
 
@@ -387,6 +396,7 @@ class ClassDef:
     annotation: Optional[Modification] = None
     short_prefixes: Optional[Prefixes] = None
     short_dims: tuple = ()
+    enumeration: Optional[tuple] = None  # `type E = enumeration(...)`: EnumLiteral, ...
     span: Optional[Span] = _SPAN
 
     def element_named(self, name: str):

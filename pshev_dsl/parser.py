@@ -29,7 +29,6 @@ KEYWORDS = frozenset("""
     redeclare replaceable return stream then true type when while within""".split())
 UNSUPPORTED_KEYWORDS = {
     "constrainedby": "'constrainedby' is not supported by pshev",
-    "enumeration": "enumeration types are not supported by pshev (use Integer constants)",
     "external": "external functions are not supported by pshev",
     "pure": "'pure' function prefixes are not supported by pshev",
     "impure": "'impure' function prefixes are not supported by pshev",
@@ -190,6 +189,15 @@ def _reserve(token):
 
 def _unterminated_comment(token):
     raise _LexProblem(token, "unterminated comment: this '/*' has no closing '*/'", width=2)
+
+
+def _check_unique_literals(type_name: str, literals) -> None:
+    seen = set()
+    for lit in literals:
+        if lit.name in seen:
+            raise ParseError(f"enumeration '{type_name}' has the literal '{lit.name}' twice",
+                             lit.span)
+        seen.add(lit.name)
 
 
 def _check_unique(class_name: str, elements) -> None:
@@ -720,6 +728,8 @@ class _ToAst:
         span = self.span(ch)
         if body.kind == "short_class":
             return self.short_class_def(span, kind, expandable, body.value)
+        if body.kind == "enum_class":
+            return self.enum_class_def(span, kind_tokens[0], body.value)
         return self.long_class_def(span, kind_tokens, expandable, body.value)
 
     def long_class_def(self, span, kind_tokens, expandable, body):
@@ -757,6 +767,25 @@ class _ToAst:
                             expandable=expandable, description=description,
                             annotation=annotation, short_prefixes=short_prefixes,
                             short_dims=dims.value if dims else (), span=span)
+
+    def enum_class_def(self, span, kind_tok, body):
+        name_tok, _, *literals, _, comment = body
+        if kind_tok.value != "type":
+            self.error(f"an enumeration is a type: write 'type {name_tok.value} = "
+                       "enumeration(...)'", kind_tok)
+        literals = tuple(lit.value for lit in literals if lit is not None)
+        _check_unique_literals(name_tok.value, literals)
+        description, annotation = comment.value
+        return ast.ClassDef(name=name_tok.value, kind="type", description=description,
+                            annotation=annotation, enumeration=literals, span=span)
+
+    def enum_literal(self, ch):
+        name_tok, comment = ch
+        return _Part("enum_literal", ast.EnumLiteral(name_tok.value, comment.value[0],
+                                                     _token_span(self.file, name_tok)))
+
+    def enum_class(self, ch):
+        return _Part("enum_class", ch, self.span(ch))
 
     def long_class(self, ch):
         return _Part("long_class", ch, self.span(ch))

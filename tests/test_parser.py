@@ -484,7 +484,6 @@ def test_keywords_are_reserved():
 
 @pytest.mark.parametrize("text, fragment", [
     ('function f\n  external "C";\nend f;', "external functions are not supported"),
-    ("type E = enumeration(a, b);", "enumeration types are not supported"),
     ("replaceable model M end M;", "'replaceable' classes are not supported"),
     ("parameter model M end M;", "'parameter' applies to components, not to classes"),
 ])

@@ -161,6 +161,8 @@ def _fixed(ctx, node):
 def _state_select(value, node):
     if value is None:
         return "default"
+    if isinstance(value, int) and not isinstance(value, bool) and 1 <= value <= len(STATE_SELECT):
+        return STATE_SELECT[value - 1]  # StateSelect is an enumeration: its ordinal
     if value not in STATE_SELECT:
         raise TypeMismatchError(f"stateSelect of '{node.path}' must be StateSelect.never, "
                                 ".avoid, .default, .prefer or .always", None)

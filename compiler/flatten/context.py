@@ -18,7 +18,7 @@ from compiler.dae import TIME, Relation, Sample
 from .expressions import Evaluator, check_array_size, is_array, to_sympy_number
 from .instance import Env, Node, check_mod_names, contents, element_indices, type_chain
 from .modification import EMPTY, element_of, merge
-from .scope import Scope, _lookup_first, resolve_class
+from .scope import Scope, _lookup_first, enumeration_of, resolve_class
 
 STATE_SELECT = ("never", "avoid", "default", "prefer", "always")
 
@@ -245,8 +245,10 @@ class Flattener:
 
     def _class_constant(self, ref: ast.ComponentRef, env: Env):
         names = [p.name for p in ref.parts]
-        if names[0] == "StateSelect" and len(names) == 2 and names[1] in STATE_SELECT:
-            return names[1]
+        enum = enumeration_of(env.lex, ref) if not any(p.subscripts for p in ref.parts) else None
+        if enum is not None:  # the type name of an enumeration: all its values, in order
+            return np.array([sympy.Integer(k + 1) for k in range(len(enum.cls.enumeration))],
+                            dtype=object)
         imported = self._value_import(names[0], env) if not ref.global_ else None
         if imported is not None:  # `import A.B.c;` makes `c` stand for the constant A.B.c
             parts = tuple(ast.RefPart(n, (), ref.span) for n in imported.split("."))
@@ -260,6 +262,8 @@ class Flattener:
                 continue
             if scope is None:
                 continue
+            if scope.cls.enumeration is not None:
+                return _literal(scope, ref.parts[k:], ref)
             pkg = self._package_node(scope)
             rest = ast.ComponentRef(ref.parts[k:], False, ref.span)
             node = pkg.child(rest.parts[0].name)
@@ -306,6 +310,9 @@ class Flattener:
 
     def structural_int(self, expr, env: Env) -> int:
         v = self.structural_value(expr, env)
+        if is_array(v) and isinstance(expr, ast.ComponentRef) and \
+                enumeration_of(env.lex, expr) is not None:
+            return len(v)  # an array dimension given by an enumeration type
         if isinstance(v, bool) or not float(v).is_integer():
             raise TypeMismatchError(f"expected an Integer here, got {v}", getattr(expr, "span", None))
         return int(v)
@@ -418,6 +425,16 @@ def _map_nodes(f, cur, flatten=False, values=False):
         out.ravel()[:] = parts if not values else parts
         return out
     return f(cur)
+
+
+def _literal(enum: Scope, rest: tuple, ref):
+    """The value (ordinal) of the literal `E.rest` of the enumeration `enum`."""
+    names = [lit.name for lit in enum.cls.enumeration]
+    if len(rest) != 1 or rest[0].subscripts or rest[0].name not in names:
+        shown = ".".join(p.name for p in rest)
+        raise NameLookupError(f"enumeration '{enum.qualname}' has no literal '{shown}' (its "
+                              f"literals: {', '.join(names) or 'none'})", ref.span)
+    return sympy.Integer(names.index(rest[0].name) + 1)
 
 
 def _check_bounds(i: int, size: int, ref) -> None:

@@ -366,6 +366,14 @@ class Evaluator:
         v = self.ev(e.args[0], env)
         return str(v)
 
+    def _call_Integer(self, e, env):  # the ordinal of an enumeration value
+        _arity(e, 1)
+        v = self.ev(e.args[0], env)
+        if self.ctx.type_of(v) not in ("Integer", None) and not isinstance(v, sympy.Symbol):
+            raise TypeMismatchError("'Integer()' takes an enumeration value (use integer() "
+                                    "to round a Real down)", e.span)
+        return v
+
     def _call_integer(self, e, env):
         return sympy.floor(self.ev(e.args[0], env))
 

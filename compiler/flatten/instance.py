@@ -228,11 +228,11 @@ def type_chain(scope: Scope, ref: ast.ComponentRef, env_node: Node, ctx) -> Type
 def _chain(scope: Scope, ref: ast.ComponentRef) -> _Chain:
     if ref.dotted in BUILTIN_TYPES:
         return _Chain(ref.dotted, None, (), ast.Prefixes(), (), False)
-    if ref.dotted == "StateSelect":  # the built-in enumeration, values kept as strings
-        return _Chain("String", None, (), ast.Prefixes(), (), False)
     cls = resolve_class(scope, ref)
     steps, prefixes, dims, connector = [], ast.Prefixes(), [], False
     while True:
+        if cls.cls.enumeration is not None:  # values are the ordinals 1..n (an Integer)
+            return _Chain("Integer", None, tuple(steps), prefixes, tuple(dims), connector)
         connector = connector or cls.kind == "connector"
         exts = [e for e in cls.cls.elements if isinstance(e, ast.Extends)]
         comps = [e for e in cls.cls.elements if isinstance(e, ast.Component)]

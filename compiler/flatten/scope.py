@@ -15,6 +15,16 @@ from pshev_dsl.diagnostics import NameLookupError, Span
 BUILTIN_TYPES = ("Real", "Integer", "Boolean", "String")
 
 
+def _enum(name: str, literals: str) -> ast.ClassDef:
+    return ast.ClassDef(name=name, kind="type", enumeration=tuple(
+        ast.EnumLiteral(n) for n in literals.split()))
+
+
+# the enumerations of the Modelica language (Modelica 3.6, 4.9.5 and 8.3.7)
+BUILTIN_ENUMERATIONS = {"StateSelect": _enum("StateSelect", "never avoid default prefer always"),
+                        "AssertionLevel": _enum("AssertionLevel", "error warning")}
+
+
 @dataclass(eq=False)
 class Scope:
     cls: ast.ClassDef
@@ -135,7 +145,20 @@ def _lookup_first(scope: Scope, name: str, global_: bool) -> Optional[Scope]:
         s = s.parent
     if library.lookup(name) is not None:
         return top_scope(library, name)
+    if name in BUILTIN_ENUMERATIONS:
+        return library.scope(BUILTIN_ENUMERATIONS[name], None, name)
     return None
+
+
+def enumeration_of(scope: Optional[Scope], ref: ast.ComponentRef) -> Optional[Scope]:
+    """The enumeration type that `ref` names seen from `scope`, or None if it names none."""
+    if scope is None:
+        return None
+    try:
+        found = resolve_class(scope, ref)
+    except NameLookupError:
+        return None
+    return found if found.cls.enumeration is not None else None
 
 
 def _path_to(start: Scope, target: Scope) -> Optional[list]:
