@@ -14,7 +14,7 @@ from typing import Optional
 import numpy as np
 
 from pshev_dsl import ast
-from pshev_dsl.diagnostics import ModifierError, NameLookupError
+from pshev_dsl.diagnostics import ModifierError, NameLookupError, TypeMismatchError
 
 from .modification import EMPTY, Binding, Mod, element_of, from_ast, merge
 from .scope import BUILTIN_TYPES, Scope, resolve_class
@@ -116,6 +116,7 @@ class Node:
     connector: bool = False  # an instance of a connector class (structured or short)
     _children: dict = field(default_factory=dict)
     _removed: set = field(default_factory=set)
+    _outer: set = field(default_factory=set)  # names of `outer` elements (the inner's nodes)
 
     @property
     def is_array(self) -> bool:
@@ -142,11 +143,13 @@ class Node:
             return out
         for comp, _, _ in contents(self.scope).components:
             c = self.child(comp.name)
-            if c is not None:
+            if c is not None and comp.name not in self._outer:  # an outer one lives elsewhere
                 out.append(c)
         return out
 
     def _make_child(self, comp: ast.Component, lex: Scope, ext_mods: tuple) -> Optional["Node"]:
+        if comp.prefixes.outer:
+            return self._outer_child(comp, lex, ext_mods)
         env = Env(self, lex)
         if comp.condition is not None and not self.ctx.structural_bool(comp.condition, env):
             self._removed.add(comp.name)
@@ -162,6 +165,58 @@ class Node:
         node = self.ctx.new_node(path, self, comp, lex, mod)
         self._children[comp.name] = node
         return node
+
+
+    def _outer_child(self, comp: ast.Component, lex: Scope, ext_mods: tuple) -> "Node":
+        """An `outer` element is the nearest enclosing instance's `inner` element of its name
+        (Modelica 5.4): its node, shared, never instantiated again here."""
+        if comp.prefixes.inner:
+            raise ModifierError(f"'inner outer {comp.name}' is not supported by pshev (declare "
+                                "it inner in one model and outer in the others)", comp.span)
+        if comp.modification is not None or comp.name in self.mod.subs or ext_mods:
+            raise ModifierError(f"the outer element '{comp.name}' cannot be modified; modify "
+                                "its inner declaration", comp.span)
+        found = inner_of(self, comp, lex)
+        self._children[comp.name] = found
+        self._outer.add(comp.name)
+        return found
+
+
+def inner_of(node: Node, comp: ast.Component, lex: Scope) -> Node:
+    """The inner element that the outer declaration `comp` in instance `node` refers to."""
+    anc = node.parent
+    while anc is not None:
+        found = anc.child(comp.name) if anc.scope is not None else None
+        if found is not None and _declared_inner(found):
+            _check_inner_type(found, comp, lex, node)
+            return found
+        anc = anc.parent
+    where = node.path or node.scope.qualname
+    raise NameLookupError(f"no enclosing instance of '{where}' declares 'inner "
+                          f"{comp.type_name.dotted} {comp.name}' for this outer element",
+                          comp.span)
+
+
+def _declared_inner(n: Node) -> bool:
+    return n.decl is not None and n.decl.prefixes.inner
+
+
+def _check_inner_type(found: Node, comp: ast.Component, lex: Scope, node: Node) -> None:
+    t = type_chain(lex, comp.type_name, node, node.ctx)
+    inner_scope = found.scope if not found.is_array else found.elements.ravel()[0].scope
+    inner_builtin = found.builtin if not found.is_array else found.elements.ravel()[0].builtin
+    same = t.builtin == inner_builtin if t.builtin is not None else \
+        inner_scope is not None and (inner_scope is t.scope or _extends(inner_scope, t.scope))
+    if not same:
+        shown = inner_scope.qualname if inner_scope is not None else inner_builtin
+        raise TypeMismatchError(f"the inner '{found.path}' is of type {shown}, not "
+                                f"{comp.type_name.dotted} as the outer '{comp.name}' declares "
+                                "(pshev requires the inner's class to be the outer's or to "
+                                "extend it)", comp.span)
+
+
+def _extends(scope: Scope, base: Scope) -> bool:
+    return any(b is base or _extends(b, base) for b in scope.bases())
 
 
 def _head(arg: ast.ElementModification) -> str:
