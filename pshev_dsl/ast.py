@@ -11,7 +11,7 @@ Expressions
     BinaryOp.op is one of: + - * / ^ .+ .- .* ./ .^ == <> < <= > >= and or
     UnaryOp.op is one of: - + not
 Equations
-    EqSimple, EqConnect, EqIf, EqFor, EqWhen, EqCall (reinit, assert, terminate, ...).
+    EqSimple, EqTuple, EqConnect, EqIf, EqFor, EqWhen, EqCall (reinit, assert, terminate, ...).
 Statements (algorithm sections)
     StAssign, StTupleAssign, StIf, StFor, StWhile, StWhen, StCall, StReturn, StBreak.
 Elements of a class
@@ -197,6 +197,15 @@ class Redeclaration:
 class EqSimple:
     lhs: object
     rhs: object
+    span: Optional[Span] = _SPAN
+
+
+@dataclass(frozen=True)
+class EqTuple:
+    """`(a, , b) = f(x)`: one equation per output; None skips an output."""
+
+    targets: tuple
+    value: "Call"
     span: Optional[Span] = _SPAN
 
 

@@ -951,6 +951,9 @@ class _ToAst:
         self.error("this equation has no '=' (only a function call such as assert(...) may "
                    "stand alone)", lhs.span)
 
+    def eq_tuple(self, ch):
+        return ast.EqTuple(tuple(ch[1:-2]), self.call(ch[-2:]), span=self.span(ch))
+
     def eq_block(self, ch):
         return tuple(ch)
 

@@ -68,6 +68,22 @@ class EquationBuilder:
             self._check_types(l, r, eq)
             out.append(FlatEquation(l, r, text + suffix, env.node.path, eq.span))
 
+    def _EqTuple(self, eq, env, out, initial):
+        text = source_text(eq.span)
+        for lhs, rhs in self._tuple_sides(eq, env):
+            for l, r, suffix in _pairs(lhs, rhs, eq):
+                self._check_types(l, r, eq)
+                out.append(FlatEquation(l, r, text + suffix, env.node.path, eq.span))
+
+    def _tuple_sides(self, eq, env) -> list:
+        """(target value, output value) of each named target of `(a, , b) = f(x)`."""
+        results = self.ev(eq.value, env)
+        results = results if isinstance(results, tuple) else (results,)
+        if len(eq.targets) > len(results):
+            raise TypeMismatchError(f"'{eq.value.func.dotted}' has {len(results)} output(s) "
+                                    f"but {len(eq.targets)} are taken here", eq.span)
+        return [(self.ev(t, env), r) for t, r in zip(eq.targets, results) if t is not None]
+
     def _check_types(self, lhs, rhs, eq) -> None:
         """`b = 1.5` with b a Boolean (and the like) is a type error, not an equation."""
         ctx = self.ctx
@@ -174,14 +190,15 @@ class EquationBuilder:
             self.ctx.evaluator.no_event -= 1
 
     def _when_action(self, e, env, actions):
-        if isinstance(e, ast.EqSimple):
-            target = self.ev(e.lhs, env)
-            value = self.ev(e.rhs, env)
-            for t, v, _ in _pairs(target, value, e):
-                if not isinstance(t, sympy.Symbol) or t not in self.ctx.node_of:
-                    raise TypeMismatchError("the left side of an equation in a when-clause must "
-                                            "be a variable", e.span)
-                actions.append(("assign", t, v))
+        if isinstance(e, (ast.EqSimple, ast.EqTuple)):
+            sides = self._tuple_sides(e, env) if isinstance(e, ast.EqTuple) else \
+                [(self.ev(e.lhs, env), self.ev(e.rhs, env))]
+            for target, value in sides:
+                for t, v, _ in _pairs(target, value, e):
+                    if not isinstance(t, sympy.Symbol) or t not in self.ctx.node_of:
+                        raise TypeMismatchError("the left side of an equation in a "
+                                                "when-clause must be a variable", e.span)
+                    actions.append(("assign", t, v))
         elif isinstance(e, ast.EqCall):
             actions.extend(self._call_action(e.call, env))
         elif isinstance(e, ast.EqFor):
