@@ -118,3 +118,16 @@ def test_rumoca_gives_the_same_lag_for_the_input_as_an_equation():
         t=(0.0, 2.0), dt=0.05, config=rm.SimConfig(rtol=1e-11, atol=1e-11))
     ref = np.interp(res.time, np.asarray(r.time), np.asarray(r["lag.y"]))
     assert np.max(np.abs(res["y"] - ref)) < 1e-6
+
+
+def test_a_jump_in_the_table_and_a_discrete_input(tmp_path):
+    res = run(inputs={"u": ([0.0, 1.0, 1.0, 2.0], [1.0, 1.0, 0.0, 0.0])}, interval=0.05)
+    t = res.time  # u = 1 up to t = 1, then 0: y = 1 - e^{-t/T}, then decays
+    y1 = 1 - np.exp(-1.0 / T)
+    expected = np.where(t <= 1.0, 1 - np.exp(-t / T), y1 * np.exp(-(t - 1.0) / T))
+    assert np.max(np.abs(res["y"] - expected)) < 1e-7
+    path = tmp_path / "b.pshev"
+    path.write_text("model B\n  input Boolean on;\n  Real y;\nequation\n"
+                    "  y = if on then 1 else 0;\nend B;\n")
+    with pytest.raises(UsageError, match="only Real inputs"):
+        api.load(str(path)).simulate(inputs={"on": ([0.0], [1.0])}, progress=False)

@@ -33,6 +33,9 @@ def drive_inputs(flat, tables: dict):
             shown = ", ".join(sorted(tops)) or "none"
             raise UsageError(f"'{name}' is not an undriven top-level input of '{flat.name}' "
                              f"(its top-level inputs are: {shown})")
+        if tops[name].type != "Real" or tops[name].variability != "continuous":
+            raise UsageError(f"input '{name}' is a discrete {tops[name].type}: only Real "
+                             "inputs can be driven by a table")
     variables = tuple(replace(v, top_input=False) if v.name in tables else v
                       for v in flat.variables)
     equations = tuple(FlatEquation(tops[name].symbol, table_curve(*tables[name], name),
@@ -48,7 +51,8 @@ def table_curve(times, values, name: str = "input"):
         return sympy.Float(v[0])
     segments = [(t[k], t[k + 1], v[k], v[k + 1]) for k in range(len(t) - 1) if t[k + 1] > t[k]]
     if not segments:  # all points at one time: the last value from there on
-        return sympy.Piecewise((sympy.Float(v[0]), sympy.Lt(TIME, t[0])), (sympy.Float(v[-1]), True))
+        return sympy.Piecewise((sympy.Float(v[0]), sympy.Lt(TIME, t[0])),
+                               (sympy.Float(v[-1]), True))
     return sympy.Piecewise((sympy.Float(v[0]), sympy.Lt(TIME, t[0])),
                            (sympy.Float(v[-1]), sympy.Ge(TIME, t[-1])),
                            (_halves(segments, 0, len(segments)), True))
