@@ -11,7 +11,7 @@ Expressions
     BinaryOp.op is one of: + - * / ^ .+ .- .* ./ .^ == <> < <= > >= and or
     UnaryOp.op is one of: - + not
 Equations
-    EqSimple, EqConnect, EqIf, EqFor, EqWhen, EqCall (reinit, assert, terminate, ...).
+    EqSimple, EqTuple, EqConnect, EqIf, EqFor, EqWhen, EqCall (reinit, assert, terminate, ...).
 Statements (algorithm sections)
     StAssign, StTupleAssign, StIf, StFor, StWhile, StWhen, StCall, StReturn, StBreak.
 Elements of a class
@@ -201,6 +201,15 @@ class EqSimple:
 
 
 @dataclass(frozen=True)
+class EqTuple:
+    """`(a, , b) = f(x)`: one equation per output; None skips an output."""
+
+    targets: tuple
+    value: "Call"
+    span: Optional[Span] = _SPAN
+
+
+@dataclass(frozen=True)
 class EqConnect:
     a: ComponentRef
     b: ComponentRef
@@ -364,6 +373,15 @@ class Import:
 
 
 @dataclass(frozen=True)
+class EnumLiteral:
+    """One literal of `type E = enumeration(a "description", b)`; its value is its ordinal."""
+
+    name: str
+    description: str = ""
+    span: Optional[Span] = _SPAN
+
+
+@dataclass(frozen=True)
 class ClassDef:
     """A class of any restriction.
 
@@ -387,6 +405,7 @@ class ClassDef:
     annotation: Optional[Modification] = None
     short_prefixes: Optional[Prefixes] = None
     short_dims: tuple = ()
+    enumeration: Optional[tuple] = None  # `type E = enumeration(...)`: EnumLiteral, ...
     span: Optional[Span] = _SPAN
 
     def element_named(self, name: str):
