@@ -101,3 +101,14 @@ def test_descriptions_follow_an_edit_of_the_source(tmp_path):
         out = tmp_path / "m.mat"
         assert main(["simulate", str(src), "--stop", "0.1", "--quiet", "--out", str(out)]) == 0
         assert DyMat.DyMatFile(str(out)).description("w_load") == label
+
+
+def test_descriptions_from_a_cache_entry_written_before_them():
+    """A cache entry whose meta has only inputs and structural names (written before the
+    descriptions were kept) still gives the descriptions and outputs, from the flat model."""
+    from pshev_dsl import api
+    m = api.load(model_path("two_inertia.pshev"))
+    m.compiled()
+    m._meta = {"inputs": ["tau"], "structural": []}
+    assert m.descriptions()["w_load"] == "Speed of inertia 2"
+    assert m.interface() == (("tau",), ("w_load", "a_drive"))
