@@ -193,16 +193,19 @@ def _unterminated_comment(token):
 
 
 def _check_unique(class_name: str, elements) -> None:
-    """Two components or nested classes of one name in one class are an error at the second."""
+    """Two components or nested classes of one name in one class, or two `extends` of one
+    class, are an error at the second."""
     first: dict = {}
     for e in elements:
-        if isinstance(e, (ast.Component, ast.ClassDef)):
-            if e.name in first:
-                where = first[e.name]
-                raise ParseError(f"'{e.name}' is declared twice in '{class_name}' (first at "
-                                 f"line {where.line})" if where else
-                                 f"'{e.name}' is declared twice in '{class_name}'", e.span)
-            first[e.name] = e.span
+        if isinstance(e, (ast.Component, ast.ClassDef, ast.Extends)):
+            extends = isinstance(e, ast.Extends)
+            key = ("extends", e.name.dotted) if extends else e.name
+            if key in first:
+                what = f"'{e.name.dotted}' is extended" if extends else f"'{e.name}' is declared"
+                where = first[key]
+                raise ParseError(f"{what} twice in '{class_name}'" +
+                                 (f" (first at line {where.line})" if where else ""), e.span)
+            first[key] = e.span
 
 
 def _shorten(text: str, width: int = 20) -> str:

@@ -76,9 +76,23 @@ def contents(scope: Scope) -> Contents:
     eqs.extend((e, scope) for e in scope.cls.equations)
     ieqs.extend((e, scope) for e in scope.cls.initial_equations)
     algs.extend((a, scope) for a in scope.cls.algorithms)
+    _check_unique_components(scope, comps)
     result = Contents(tuple(comps), tuple(eqs), tuple(ieqs), tuple(algs))
     _CONTENTS[key] = (scope, result)
     return result
+
+
+def _check_unique_components(scope: Scope, comps) -> None:
+    """A name declared in a class and inherited too (or inherited twice) is an error."""
+    first: dict = {}
+    for comp, lex, _ in comps:
+        if comp.name in first:
+            where = first[comp.name]
+            origin = f"in '{where[1].qualname}'" + (f" (line {where[0].span.line})"
+                                                    if where[0].span else "")
+            raise NameLookupError(f"'{comp.name}' is declared twice in '{scope.qualname}': here "
+                                  f"and {origin}", comp.span or scope.cls.span)
+        first[comp.name] = (comp, lex)
 
 
 def _inherit(scope: Scope, ext: ast.Extends, comps, eqs, ieqs, algs) -> None:

@@ -58,17 +58,22 @@ class Scope:
 
     def imported(self, name: str) -> Optional[str]:
         """The qualified name that an import of this class makes `name` stand for."""
+        found = self.import_of(name)
+        return found[0] if found else None
+
+    def import_of(self, name: str) -> Optional[tuple]:
+        """(qualified name, the Import) for a `name` that an import of this class defines."""
         for e in self.cls.elements:
             if not isinstance(e, ast.Import):
                 continue
             if e.alias == name:
-                return e.name
+                return e.name, e
             if e.wildcard and self.library.lookup(f"{e.name}.{name}") is not None:
-                return f"{e.name}.{name}"
+                return f"{e.name}.{name}", e
             if name in e.names:
-                return f"{e.name}.{name}"
+                return f"{e.name}.{name}", e
             if not e.alias and not e.wildcard and not e.names and e.name.split(".")[-1] == name:
-                return e.name
+                return e.name, e
         return None
 
 
@@ -129,9 +134,9 @@ def _lookup_first(scope: Scope, name: str, global_: bool) -> Optional[Scope]:
         local = s.local_class(name)
         if local is not None:
             return local
-        q = s.imported(name)
-        if q is not None:
-            return top_scope(library, q)
+        found = s.import_of(name)
+        if found is not None:
+            return top_scope(library, found[0], found[1].span)
         s = s.parent
     if library.lookup(name) is not None:
         return top_scope(library, name)
