@@ -10,13 +10,13 @@ import numpy as np
 import sympy
 
 from pshev_dsl import ast
-from pshev_dsl.diagnostics import (ArraySizeError, ModifierError, NameLookupError, PshevError,
-                                   TypeMismatchError)
+from pshev_dsl.diagnostics import (ArraySizeError, LimitError, ModifierError, NameLookupError,
+                                   PshevError, TypeMismatchError)
 
 from compiler.dae import TIME, Relation, Sample
 
 from .expressions import Evaluator, check_array_size, is_array, to_sympy_number
-from .instance import Env, Node, check_mod_names, contents, element_indices, type_chain
+from .instance import MAX_INSTANCE_DEPTH, Env, Node, check_mod_names, contents, element_indices, type_chain
 from .modification import EMPTY, element_of, merge
 from .scope import Scope, _lookup_first, resolve_class
 
@@ -465,6 +465,10 @@ def _check_not_inside_itself(parent: Node, cls, path: str, comp: ast.Component) 
     chain, node = [], parent
     while node is not None:
         chain.append(node)
+        if len(chain) > MAX_INSTANCE_DEPTH:
+            shown = path if len(path) < 60 else f"{path[:25]}...{path[-25:]}"
+            raise LimitError(f"components nested more than {MAX_INSTANCE_DEPTH} deep ('{shown}'); "
+                             f"pshev supports at most {MAX_INSTANCE_DEPTH} levels", comp.span)
         if node.scope is cls:
             inner = [f"{n.path} ({n.scope.qualname})" for n in reversed(chain[:-1])]
             first = f"{node.path} ({cls.qualname})" if node.path else cls.qualname

@@ -14,7 +14,7 @@ from typing import Optional
 import numpy as np
 
 from pshev_dsl import ast
-from pshev_dsl.diagnostics import ModifierError, NameLookupError
+from pshev_dsl.diagnostics import LimitError, ModifierError, NameLookupError
 
 from .modification import EMPTY, Binding, Mod, element_of, from_ast, merge
 from .scope import BUILTIN_TYPES, Scope, resolve_class
@@ -61,7 +61,11 @@ class Contents:
 _CONTENTS: dict = {}
 
 
-def contents(scope: Scope) -> Contents:
+MAX_EXTENDS_DEPTH = 100  # a class, its base, the base's base, ...: deeper is a LimitError
+MAX_INSTANCE_DEPTH = 100  # components inside components
+
+
+def contents(scope: Scope, depth: int = 0) -> Contents:
     """Components, equations and algorithms of a class, inherited ones included."""
     key = id(scope)
     hit = _CONTENTS.get(key)
@@ -70,7 +74,7 @@ def contents(scope: Scope) -> Contents:
     comps, eqs, ieqs, algs = [], [], [], []
     for el in scope.cls.elements:
         if isinstance(el, ast.Extends) and el.name.dotted not in BUILTIN_TYPES:
-            _inherit(scope, el, comps, eqs, ieqs, algs)
+            _inherit(scope, el, (comps, eqs, ieqs, algs), depth + 1)
         elif isinstance(el, ast.Component):
             comps.append((el, scope, ()))
     eqs.extend((e, scope) for e in scope.cls.equations)
@@ -95,11 +99,15 @@ def _check_unique_components(scope: Scope, comps) -> None:
         first[comp.name] = (comp, lex)
 
 
-def _inherit(scope: Scope, ext: ast.Extends, comps, eqs, ieqs, algs) -> None:
+def _inherit(scope: Scope, ext: ast.Extends, into: tuple, depth: int) -> None:
+    comps, eqs, ieqs, algs = into
+    if depth > MAX_EXTENDS_DEPTH:
+        raise LimitError(f"classes extend each other more than {MAX_EXTENDS_DEPTH} deep; "
+                         f"pshev supports at most {MAX_EXTENDS_DEPTH} levels", ext.span)
     base = resolve_class(scope, ext.name)
     if base.kind == "package" and scope.kind != "package":
         raise NameLookupError(f"cannot extend package '{base.qualname}' in a {scope.kind}", ext.span)
-    inner = contents(base)
+    inner = contents(base, depth)
     args = ext.modification.arguments if ext.modification else ()
     names = {c.name for c, _, _ in inner.components}
     for a in args:

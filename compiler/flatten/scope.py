@@ -43,17 +43,27 @@ class Scope:
         return self._bases
 
     def local_class(self, name: str) -> Optional["Scope"]:
-        """A nested class `name` declared here or inherited, else None."""
+        """A nested class `name` declared here or inherited, else None: this class first,
+        then its bases in order, each with its own bases (depth first, without recursion)."""
+        stack, seen = [self], set()
+        while stack:
+            scope = stack.pop()
+            if id(scope) in seen:
+                continue
+            seen.add(id(scope))
+            found = scope._own_class(name)
+            if found is not None:
+                return found
+            stack.extend(reversed(scope.bases()))
+        return None
+
+    def _own_class(self, name: str) -> Optional["Scope"]:
         el = self.cls.element_named(name)
         if isinstance(el, ast.ClassDef):
             return self.library.scope(el, self, f"{self.qualname}.{name}")
         lib = self.library.lookup(f"{self.qualname}.{name}")
         if lib is not None:
             return self.library.scope(lib, self, f"{self.qualname}.{name}")
-        for b in self.bases():
-            found = b.local_class(name)
-            if found is not None:
-                return found
         return None
 
     def imported(self, name: str) -> Optional[str]:
@@ -144,7 +154,9 @@ def _lookup_first(scope: Scope, name: str, global_: bool) -> Optional[Scope]:
 
 
 def _path_to(start: Scope, target: Scope) -> Optional[list]:
-    """The chain of base classes from `start` to `target` (both included), or None."""
+    """The chain of base classes from `start` to `target` (both included), or None.  Only
+    bases already resolved are followed (resolving more here would recurse once per class
+    of a long chain); a cycle is still found, by the last of its classes to be resolved."""
     stack, seen = [[start]], set()
     while stack:
         path = stack.pop()
@@ -153,7 +165,7 @@ def _path_to(start: Scope, target: Scope) -> Optional[list]:
         if id(path[-1]) in seen:
             continue
         seen.add(id(path[-1]))
-        stack.extend(path + [b] for b in path[-1].bases())
+        stack.extend(path + [b] for b in (path[-1]._bases or ()))
     return None
 
 
