@@ -13,7 +13,7 @@ import numpy as np
 import sympy
 
 from pshev_dsl import ast
-from pshev_dsl.diagnostics import NameLookupError, SimulationError, TypeMismatchError
+from pshev_dsl.diagnostics import LimitError, NameLookupError, SimulationError, TypeMismatchError
 
 from .expressions import is_array
 from .instance import Env, contents
@@ -215,6 +215,9 @@ def call_user_function(ctx, call: ast.Call, env: Env, args: list, kwargs: dict):
     return results[0] if len(results) == 1 else results
 
 
+MAX_CALL_DEPTH = 50  # functions inlined inside functions
+
+
 def _run_body(ctx, scope, local_env: Env, call: ast.Call) -> None:
     """Run the function's algorithm, inlined; a function that is being inlined already calls
     itself, which inlining cannot end."""
@@ -223,6 +226,10 @@ def _run_body(ctx, scope, local_env: Env, call: ast.Call) -> None:
         cycle = " -> ".join(s.qualname for s in active[active.index(scope):] + [scope])
         raise TypeMismatchError(f"function '{scope.qualname}' calls itself ({cycle}); pshev "
                                 "inlines functions, so recursion is not supported", call.span)
+    if len(active) >= MAX_CALL_DEPTH:
+        raise LimitError(f"functions call each other more than {MAX_CALL_DEPTH} deep "
+                         f"({active[0].qualname} -> ... -> {scope.qualname}); pshev inlines "
+                         f"them and supports at most {MAX_CALL_DEPTH} levels", call.span)
     active.append(scope)
     ex = Executor(ctx, local_env, "function")
     ctx.evaluator.no_event += 1  # relations inside functions never generate events
