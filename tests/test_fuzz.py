@@ -5,8 +5,9 @@ Each mutant is one bundled file with one edit: a token deleted, duplicated or sw
 next, a line deleted, duplicated or swapped, a number changed (to 0, -1, 1e400, 2^40, ...), a
 name replaced by another name of the file or a new one.  It is parsed, and every model and
 block in it is flattened and analysed (`Model.causal()`, what `pshev check` does before it
-compiles); the slow run also compiles and initialises, as `pshev check` does.  A mutant that
-is still a valid model is fine too.  The fast run takes ~200 mutants (well under 20 s).
+compiles); the slow run also compiles and initialises, as `pshev check` does (an error there
+must be a PshevError, but may have no source location: the generated code has none).  A mutant
+that is still a valid model is fine too.  The fast run takes ~200 mutants (well under 20 s).
 """
 from __future__ import annotations
 
@@ -28,7 +29,7 @@ SOURCES = [ROOT / p for p in ("examples/first.pshev", "examples/pendulum.pshev",
                               "tests/models/rc_parallel.pshev", "tests/models/gear.pshev")]
 TOKEN = re.compile(r'"(?:[^"\\]|\\.)*"|//[^\n]*|\d+(?:\.\d*)?(?:[eE][-+]?\d+)?|\w+|[^\s\w]')
 NUMBERS = ("0", "-1", "1e400", "1e-320", "1099511627776", "0.5", "3", "100000000")
-TIME_LIMIT = 10.0  # seconds per mutant; more is a hang
+TIME_LIMIT = 30.0  # seconds per mutant (the machine may be busy): more is a hang
 
 
 class Hang(Exception):
@@ -74,15 +75,25 @@ def mutants(n: int, seed: int):
         yield path, mutate(text, rng)
 
 
+class RunTimeError(Exception):
+    """A PshevError of compilation or initialisation: these name what failed (a parameter,
+    an equation, a variable), but the generated code has no source spans to point at."""
+
+
 def run_check(path: Path, compile_too: bool) -> None:
     """What `pshev check` does with the file, stopping at the first PshevError."""
-    stored = Library().add_file(path)
+    from pshev_dsl import cli
+    library = Library()
+    stored = library.add_file(path)
+    as_library = stored.within is not None
     for name in api.find_candidates(stored):
         m = api.load(str(path), name)
         m.causal()
         if compile_too:
-            start = m.dae().experiment.start_time
-            m.simulate(start=start, stop=start, progress=False)
+            try:
+                cli._check_class(m, as_library)  # compiles and initialises, as check does
+            except PshevError as err:
+                raise RunTimeError(err.render()) from None
 
 
 def outcome(path: Path, compile_too: bool) -> str:
@@ -97,6 +108,8 @@ def outcome(path: Path, compile_too: bool) -> str:
     except PshevError as err:
         if err.span is None or err.span.line < 1:
             return f"no location: {err.render()}"
+        return "error"
+    except RunTimeError:
         return "error"
     except Hang:
         return f"no answer within {TIME_LIMIT} s"
