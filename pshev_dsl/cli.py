@@ -13,7 +13,7 @@ import sys
 import time
 
 from pshev_dsl import outputs
-from pshev_dsl.diagnostics import PshevError, UsageError
+from pshev_dsl.diagnostics import PshevError, SimulationError, UsageError
 
 
 class _Parser(argparse.ArgumentParser):
@@ -45,6 +45,14 @@ def _simulate_options(p):
     p.add_argument("--event-points", action="store_true",
                    help="also record each event instant (a row before and a row after it)")
     p.add_argument("--no-cache", action="store_true", help="recompile even if cached")
+    _strict_init(p)
+
+
+def _strict_init(p):
+    p.add_argument("--strict-init", action="store_true",
+                   help="refuse under- or over-determined initial conditions (by default the "
+                        "start values of free states fill them, and redundant ones are "
+                        "checked, with a note: docs/initialization.md)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -53,6 +61,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("check", help="parse and analyse models; report problems")
     p.add_argument("files", nargs="+")
     p.add_argument("--model", help="check only this class")
+    _strict_init(p)
     p = sub.add_parser("flatten", help="print the flat model")
     _add_target(p)
     p = sub.add_parser("simulate", help="simulate a model and write the result")
@@ -111,14 +120,14 @@ def cmd_check(args) -> int:
     status = 0
     for file in args.files:
         try:
-            status = max(status, _check_file(file, args.model))
+            status = max(status, _check_file(file, args.model, args.strict_init))
         except PshevError as err:
             print(err.render(), file=sys.stderr)
             status = 2
     return status
 
 
-def _check_file(file: str, model) -> int:
+def _check_file(file: str, model, strict_init: bool = False) -> int:
     from pshev_dsl import api
     from pshev_dsl.library import Library
     library = Library()
@@ -128,7 +137,7 @@ def _check_file(file: str, model) -> int:
     status = 0
     for name in names:
         try:
-            print(f"{file}: {_check_class(api.load(file, name), as_library)}")
+            print(f"{file}: {_check_class(api.load(file, name), as_library, strict_init)}")
         except PshevError as err:
             print(err.render(), file=sys.stderr)
             status = 2
@@ -143,13 +152,13 @@ def _on_path(file: str, roots) -> bool:
     return any(path.is_relative_to(Path(r).resolve()) for r in roots)
 
 
-def _check_class(m, as_library: bool) -> str:
+def _check_class(m, as_library: bool, strict_init: bool = False) -> str:
     """Check one model or block; what was found, in words.  A class of a library file (one
     with `within`, or on the library path) is checked as a part: unconnected inputs, connectors
     that get their equations where the class is used, and parameters given there are not
     errors (it must still be balanced)."""
     try:
-        return _check_model(m, skip_inputs=as_library)
+        return _check_model(m, skip_inputs=as_library, strict_init=strict_init)
     except PshevError as err:
         reason = _as_part(m, err) if as_library else None
         if reason is None:
@@ -157,7 +166,7 @@ def _check_class(m, as_library: bool) -> str:
         return f"{m.qualname}: ok as a library class ({reason})"
 
 
-def _check_model(m, skip_inputs: bool) -> str:
+def _check_model(m, skip_inputs: bool, strict_init: bool = False) -> str:
     causal, dae = m.causal(), m.dae()
     found = f"{len(dae.equations)} equations, {len(causal.states)} states"
     inputs = [v.name for v in m.flat().variables if v.top_input]
@@ -166,8 +175,11 @@ def _check_model(m, skip_inputs: bool) -> str:
         return (f"{m.qualname}: ok ({found}; initial values not checked: unconnected "
                 f"input{'s' * (len(inputs) > 1)} {shown})")
     start = dae.experiment.start_time
-    m.simulate(start=start, stop=start, progress=False)  # the initial problem
-    return f"{m.qualname}: ok ({found}, consistent initial values)"
+    from compiler.runtime.initialization import is_initialization_note
+    res = m.simulate(start=start, stop=start, progress=False,  # the initial problem
+                     strict_init=strict_init)
+    notes = "".join(f"\n  note: {n}" for n in filter(is_initialization_note, res.stats.notes))
+    return f"{m.qualname}: ok ({found}, consistent initial values){notes}"
 
 
 def _as_part(m, err) -> str | None:
@@ -226,15 +238,18 @@ def cmd_simulate(args) -> int:
     compiled = model.compiled(use_cache=not args.no_cache)
     t_compile = time.perf_counter() - t0
     progress = None if not args.quiet else False
-    res = model.simulate(start=args.start, stop=args.stop, interval=args.interval,
-                         tolerance=args.tolerance, method=args.method, params=params or None,
-                         progress=progress, event_points=args.event_points)
-    if args.out:
-        with outputs.writing(args.out):
-            res.to_csv(args.out, args.vars)
-        print(f"wrote {args.out} ({len(res.time)} points)", file=sys.stderr)
-    else:
-        _csv_to_stdout(res, args.vars)
+    try:
+        res = model.simulate(start=args.start, stop=args.stop, interval=args.interval,
+                             tolerance=args.tolerance, method=args.method,
+                             params=params or None, progress=progress,
+                             event_points=args.event_points,
+                             strict_init=args.strict_init)
+    except SimulationError as err:  # the rows up to the failure, marked partial
+        partial = getattr(err, "partial", None)
+        if partial is not None:
+            _write(partial, args, " (partial: the run failed, see the error below)")
+        raise
+    _write(res, args, "")
     if args.stats:
         print(f"compile: {t_compile:.3f} s ({compiled.name})", file=sys.stderr)
         for line in res.stats.lines():
@@ -243,6 +258,16 @@ def cmd_simulate(args) -> int:
         for note in res.stats.notes:
             print(f"note: {note}", file=sys.stderr)
     return 0
+
+
+def _write(res, args, what: str) -> None:
+    """The result as CSV to --out (with a line saying so) or to stdout."""
+    if args.out:
+        with outputs.writing(args.out):
+            res.to_csv(args.out, args.vars)
+        print(f"wrote {args.out} ({len(res.time)} points){what}", file=sys.stderr)
+    else:
+        _csv_to_stdout(res, args.vars)
 
 
 def _csv_to_stdout(res, patterns) -> None:

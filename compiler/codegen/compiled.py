@@ -60,6 +60,8 @@ class CompiledModel:
     relation_ops: tuple = ()  # '<' '<=' '>' '>=': relation k holds when crossings()[k] op 0
     relation_slots: tuple = ()  # index of each relation value in the knowns vector
     relation_is_time: tuple = ()  # True: a time event at time_events()[k], hit exactly
+    relation_texts: tuple = ()  # per relation: 'h <= 0 (file:line:col)', for messages
+    equation_texts: tuple = ()  # (variable, equation text, (file, line, col) | None)
     initial_slot: int = -1  # index of initial() in the knowns vector, or -1
     output_columns: tuple = ()  # per output name: its index in what outputs() returns
     state_spans: tuple = ()  # (file, line, col) | None: where each state is declared
@@ -67,6 +69,11 @@ class CompiledModel:
     init_spans: tuple = ()  # (file, line, col) | None per initial equation
     init_dependencies: tuple = ()  # per initial equation: state indices it depends on
     init_direct: tuple = ()  # ((equation index, state index), ...) fixed directly
+    init_discrete: tuple = ()  # per initial equation: discrete variables it reads (names)
+    state_init: tuple = ()  # per state: (has an explicit start, stateSelect)
+    init_optional: tuple = ()  # ((equation index, stateSelect), ...): the trailing initial
+    #                            equations `v = start` that may complete an under-determined
+    #                            problem (differentiated variables that are not states)
     jac_rows: tuple = ()
     jac_cols: tuple = ()
     jac_constant: bool = False  # entries depend only on the knowns
@@ -129,16 +136,11 @@ class CompiledModel:
         """`bind` with the parameters of `knowns` fixed: binder(knowns) -> the functions;
         what depends on parameters only is computed once (a rebind at an event is cheap)."""
         try:
-            bind = self.namespace()["bind_parameters"](knowns)
+            return self.namespace()["bind_parameters"](knowns)
         except (ArithmeticError, ValueError) as e:
             raise _value_error(self, e) from None
-
-        def checked_bind(values):
-            try:
-                return bind(values)
-            except (ArithmeticError, ValueError) as e:
-                raise _value_error(self, e) from None
-        return checked_bind
+        # a failure of the returned bind (at a rebind, from discrete values) is the runtime's
+        # to report: it names the equation, its source line and the time (runtime/failures.py)
 
 
 _REAL_MAX = sys.float_info.max

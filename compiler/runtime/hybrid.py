@@ -40,6 +40,7 @@ import numpy as np
 
 from pshev_dsl.diagnostics import SimulationError, Span
 from compiler.runtime.events import Events
+from compiler.runtime.failures import model_failure
 from compiler.runtime.initialization import initialize
 from compiler.runtime.simulation import Integration, max_step, record
 
@@ -67,6 +68,22 @@ def _getter(slots):
     return itemgetter(*slots)
 
 
+class Acts:
+    """The reinit requests (the last value per state) and action messages (each once) of the
+    passes of one event iteration step."""
+
+    def __init__(self):
+        self.reinit, self.messages = {}, []
+
+    def add(self, requests, messages) -> None:
+        for i, value in requests:
+            self.reinit[i] = value
+        self.messages += [k for k in messages if k not in self.messages]
+
+    def result(self):
+        return list(self.reinit.items()), self.messages
+
+
 class Hybrid(Events):
     """The knowns vector with its discrete part, the event iteration and the sample clocks."""
 
@@ -87,6 +104,7 @@ class Hybrid(Events):
         self.record_events = False
         self.history: list = []
         self.initializing = False
+        self.strict_init = False  # simulate(strict_init=...): see compiler/runtime/initialization.py
         self.jumped = False
         self.sensitive = frozenset(L.sensitive)
         self.pre_readers = frozenset(L.pre_readers)
@@ -100,7 +118,7 @@ class Hybrid(Events):
     # binding -----------------------------------------------------------------------------
     def rebind(self) -> None:
         """Bind the continuous functions to the current knowns; wrap outputs and rhs."""
-        self.bound_fns = self.binder(self.knowns)
+        self.bound_fns = self.bind_now()
         self.binds += 1
         self.bound_values = [self.knowns[s] for s in self.layout.bound_slots]
         self.fns = self.wrapped(self.bound_fns)
@@ -171,15 +189,19 @@ class Hybrid(Events):
 
     def consistent(self, t, x, time_event: bool):
         """Step 2: the discrete values consistent with the relations, pre held.
-        Returns (reinit requests, action messages, iterations used)."""
-        d, seen = self.knowns, {}
+        Returns (reinit requests, action messages, iterations used). The requests and
+        actions of every pass in which a branch fired count: a branch that changes a discrete
+        variable of its own condition (`when V >= Vmax then reinit(V, 0); Vmax = pre(Vmax) +
+        0.25;`) no longer fires in the next pass, but it fired in this event."""
+        d, seen, acts = self.knowns, {}, Acts()
         for it in range(MAX_ITERATIONS):
             changes, r, m = self.one_pass(t, x, time_event)
+            acts.add(r, m)
             if not changes or (self.acyclic and self.sensitive.isdisjoint(
                     s for s in changes if s not in self.relation_set)):
-                return r, m, it + 1  # (a pass in sorted order feeds nothing back: done)
+                return (*acts.result(), it + 1)  # (a pass in sorted order feeds nothing back)
             if self.acyclic and not self.initializing and self.quiet(t, x, time_event):
-                return r, m, it + 1
+                return (*acts.result(), it + 1)
             self.track(changes)
             state = self._hybrid_of(d)
             if state in seen:  # the fixed-point iteration cycles: search the configurations
@@ -218,8 +240,8 @@ class Hybrid(Events):
         try:
             n, r, m = self.bound_fns["discrete"](t, x, d, fire)
         except (ArithmeticError, ValueError) as e:
-            raise SimulationError(f"evaluating the discrete equations and when-clauses failed "
-                                  f"at time {t:.10g}: {e}") from None
+            raise model_failure(self.c, e, "evaluating the discrete equations and "
+                                f"when-clauses failed at time {t:.10g}") from None
         moved = [s for s in self._discrete_slots if n[s] != d[s]]
         for s in moved:
             d[s] = n[s]
@@ -280,6 +302,7 @@ class Hybrid(Events):
 
     def begin(self, t, x) -> None:
         """pre values := the values before the event."""
+        self.now = t
         d = self.knowns
         for p, v in self.layout.pre_pairs:
             d[p] = d[v]
@@ -306,9 +329,7 @@ class Hybrid(Events):
                               "equations may contradict each other, e.g. b = not pre(b))")
 
     def _relation_text(self, name) -> str:
-        texts = getattr(self.layout, "relation_texts", ())
-        k = self.c.relation_names.index(name)
-        return texts[k] if k < len(texts) else "a relation"
+        return self.relation_text(self.c.relation_names.index(name))
 
     def actions(self, t, numbers) -> None:
         L = self.layout
@@ -333,14 +354,19 @@ class Hybrid(Events):
     def crossed(self, t, x) -> list:
         """State relations whose value at the step end differs from the frozen one by more
         than rounding noise (|g| > CROSSING_EPS); checks the assert() equations otherwise."""
-        ks = []
-        if self.state_relations:
-            g, frozen, tests = self.fns["crossings"](t, x), self.values(), self.tests
-            ks = [k for k in self.state_relations
-                  if tests[k](g[k]) != frozen[k] and abs(g[k]) > CROSSING_EPS]
+        ks = self.changed(t, x)
         if not ks and self._checks:
             self.check(t, x)
         return ks
+
+    def changed(self, t, x) -> list:
+        """State relations whose value at (t, x) differs from the frozen one by more than
+        rounding noise (|g| > CROSSING_EPS)."""
+        if not self.state_relations:
+            return []
+        g, frozen, tests = self.fns["crossings"](t, x), self.values(), self.tests
+        return [k for k in self.state_relations
+                if tests[k](g[k]) != frozen[k] and abs(g[k]) > CROSSING_EPS]
 
     # initialization ----------------------------------------------------------------------
     def initial(self, compiled, t0: float):
@@ -350,7 +376,7 @@ class Hybrid(Events):
         self.history = []
         for _ in range(MAX_INIT_ITERATIONS):
             self.refresh()
-            x0, stats = initialize(compiled, self.fns, t0)
+            x0, stats = initialize(compiled, self.fns, t0, self.strict_init, discrete=self)
             self.capture(t0, x0)
             before = [d[s] for s in self.layout.bound_slots]
             self.initializing = True
@@ -523,9 +549,10 @@ class HybridIntegration(Integration):
             self.output(times[k - 1:k], np.asarray(x, dtype=float)[None, :], values, k - 1)
         elif k < len(times) and times[k] == t:
             t0 = _time.perf_counter()
-            record(ev.fns["outputs"], times[k:k + 1], (x,), values, k)
+            record(ev.fns["outputs"], times[k:k + 1], (x,), values, k, self.c)
             self.output_wall += _time.perf_counter() - t0
             k += 1
+            self.filled = max(self.filled, k)
         if before is not None:
             ev.event_rows.append((t, before, ev.fns["outputs"](t, x)))
         return k
@@ -537,7 +564,7 @@ class HybridIntegration(Integration):
             if ev.layout.terminal_slot >= 0 and len(times) and times[-1] == t:
                 before = self.snapshot(t, x)
                 x = ev.terminal(t, x)  # the last point shows what `when terminal()` did
-                record(ev.fns["outputs"], times[-1:], (x,), values, len(times) - 1)
+                record(ev.fns["outputs"], times[-1:], (x,), values, len(times) - 1, self.c)
                 if before is not None:
                     ev.event_rows.append((t, before, ev.fns["outputs"](t, x)))
             return
@@ -621,7 +648,8 @@ class HybridIntegration(Integration):
         method, tol = self.opts["method"], self.opts["tolerance"]
         nominals = set(self.c.state_nominals)
         kwargs = dict(rtol=tol, atol=tol * nominals.pop() if len(nominals) == 1 else
-                      tol * np.asarray(self.c.state_nominals), max_step=max_step(self.opts))
+                      tol * np.asarray(self.c.state_nominals),
+                      max_step=max_step(self.opts, self.events.state_relations))
         if first_step:
             kwargs["first_step"] = first_step
         if method in ("BDF", "Radau", "LSODA") and self.c.has_jacobian:
@@ -630,7 +658,8 @@ class HybridIntegration(Integration):
             return getattr(scipy.integrate, method)(self.events.fns["rhs"], t0,
                                                     np.array(x0, dtype=float), t_bound, **kwargs)
         except (ArithmeticError, ValueError) as e:
-            raise SimulationError(f"evaluating the model failed at time {t0:.10g}: {e}") from None
+            raise model_failure(self.c, e, f"evaluating the model failed at time {t0:.10g}") \
+                from None
 
     def restart(self, solver, t, x, t_bound) -> bool:
         """Restart an LSODA solver in place (the Fortran state is reset as for a new one,

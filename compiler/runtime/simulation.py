@@ -14,18 +14,21 @@ when-clauses, sample(), pre() and discrete equations are refused with a clear me
 that half lands. Outputs are recorded inside the loop, with the relation values of their
 segment.
 
-The explicit methods step at most the output interval: a relation that changes twice within
-one step (a bouncing ball's height going up and down again) would otherwise go unseen.
+The explicit methods, and all methods on a model with state relations, step at most the
+output interval, and the relations are checked at INTERIOR points of each step's dense output
+too: a relation that changes twice within one step (a bouncing ball's height going up and
+down again, a narrow pulse) would otherwise go unseen.
 
 Method choice (`method=None`, or 'auto'): DOPRI5 when numba is installed and the model has a
 native form of at most NATIVE_AUTO_MAX_LINES lines (numba's compile time grows faster than
 the code: a 400-inertia chain would take ~40 s), else LSODA; the statistics say why. DOPRI5
 is the Dormand-Prince 5(4) pair (RK45's method) compiled with the model's functions
 (native.py, dopri5.py): whole segments run in machine code, and only events, samples and
-output buffers come back to Python. It detects stiffness (Hairer's test)
-and says so in the statistics; LSODA then is the better choice: it switches between
-non-stiff Adams and stiff BDF on its own and uses the generated Jacobian in its stiff
-phases. Explicit methods (DOPRI5, RK45, RK23, DOP853) never use a Jacobian; BDF, Radau and
+output buffers come back to Python. It detects stiffness (Hairer's test); under auto the
+run is then repeated with LSODA (StiffSwitch), which switches between non-stiff Adams and
+stiff BDF on its own and uses the generated Jacobian in its stiff phases (an explicit answer
+on a stiff model can be off by far more than the tolerance); `method='DOPRI5'` only notes
+it. Explicit methods (DOPRI5, RK45, RK23, DOP853) never use a Jacobian; BDF, Radau and
 LSODA get the generated one (sparse for BDF/Radau when the model is large and sparse; a
 constant matrix when it depends on parameters only).
 """
@@ -38,10 +41,12 @@ import numpy as np
 
 from pshev_dsl.diagnostics import SimulationError, UsageError
 from compiler.runtime.events import Events
+from compiler.runtime.failures import model_failure
 from compiler.runtime.initialization import initialize
 from compiler.runtime.parameters import knowns as _knowns
 from compiler.runtime.progress import Progress
 from compiler.runtime.result import Result, Stats
+from compiler.runtime.support import lenient
 
 METHODS = ("DOPRI5", "RK45", "RK23", "DOP853", "BDF", "Radau", "LSODA")
 STIFF = ("BDF", "Radau", "LSODA")
@@ -56,51 +61,90 @@ MAX_INIT_EVENT_ITERATIONS = 20
 MIN_VECTOR_OUTPUTS = 8  # fewer buffered output points are evaluated one by one
 
 
+class StiffSwitch(Exception):
+    """Method auto ran DOPRI5 and it detected stiffness at time `t`: run again implicitly."""
+
+    def __init__(self, t: float):
+        super().__init__(t)
+        self.t = t
+
+
 def simulate(compiled, start=None, stop=None, interval=None, tolerance=None, method=None,
-             params=None, progress=None, event_points=False) -> Result:
+             params=None, progress=None, event_points=False, strict_init=False) -> Result:
     """Simulate a CompiledModel; arguments left None come from its experiment annotation.
 
     interval defaults to (stop - start)/500, tolerance to 1e-6 (relative; absolute tolerance
     is tolerance times each state's nominal value). `params` maps parameter names to values.
     `progress`: None (a bar on a terminal stderr for runs over ~1 s), False, or True.
     `event_points`: also record each event as two rows at its time (before and after).
+    When method auto's DOPRI5 detects stiffness (its answer could then be off by far more
+    than the tolerance: Robertson's y1 by 5e-4 at 1e-6), the run is repeated with
+    FALLBACK_METHOD and the generated Jacobian, with a note. A SimulationError of the run
+    carries the rows computed before it as `.partial` (a Result whose stats say partial).
+    `strict_init`: an under- or over-determined initial problem is an error (by default it
+    is completed with start values, or checked, with a note: compiler/runtime/initialization.py).
     """
-    wall = {}
-    t_all = _time.perf_counter()
     opts = _options(compiled, start, stop, interval, tolerance, method)
     if compiled.event_features:
         raise UsageError(f"model '{compiled.name}' uses {', '.join(compiled.event_features)}; "
                          "the runtime does not execute these hybrid features yet")
+    from compiler.codegen.cache import take_notes
+
+    notes: list = take_notes()  # a cache entry compiled again, and why
+    try:
+        return _simulate(compiled, opts, params, progress, event_points, notes, strict_init)
+    except StiffSwitch as stiff:
+        notes.append(f"method auto switched to {FALLBACK_METHOD}: {NATIVE} detected "
+                     f"stiffness at time {stiff.t:.6g} (its step was limited by stability, "
+                     f"not accuracy), and the run was repeated with {FALLBACK_METHOD} and "
+                     "the generated Jacobian")
+        opts["method"] = FALLBACK_METHOD
+        return _simulate(compiled, opts, params, progress, event_points, notes, strict_init)
+
+
+def _simulate(compiled, opts, params, progress, event_points, notes,
+              strict_init=False) -> Result:
+    wall = {}
+    t_all = _time.perf_counter()
     t = _time.perf_counter()
     knowns = _knowns(compiled, params)
-    hybrid = compiled.event_layout is not None
-    if hybrid:  # discrete variables, when-clauses, samples: compiler/runtime/hybrid.py
-        from compiler.runtime.hybrid import Hybrid, HybridIntegration
-        events = Hybrid(compiled, knowns)
-        events.record_events = bool(event_points)
-    else:
-        events = Events(compiled, knowns)
-    wall["parameters"] = _time.perf_counter() - t
-    t = _time.perf_counter()
-    if hybrid:
-        x0, init_stats = events.initial(compiled, opts["start"])
-    else:
-        x0, init_stats = initial_state(compiled, events, opts["start"])
+    with lenient():  # the relations are not settled before initialization
+        events, hybrid = _events(compiled, knowns, event_points)
+        wall["parameters"] = _time.perf_counter() - t
+        t = _time.perf_counter()
+        events.strict_init = bool(strict_init)
+        if hybrid:
+            x0, init_stats = events.initial(compiled, opts["start"])
+        else:
+            x0, init_stats = initial_state(compiled, events, opts["start"])
+    init_notes = init_stats.pop("init_notes", [])
+    events.now = opts["start"]
+    events.rebind()  # strictly: a division by zero at the start is an error
     wall["initialization"] = _time.perf_counter() - t
     times = output_times(opts["start"], opts["stop"], opts["interval"])
     t = _time.perf_counter()
-    notes: list = []
+    notes += [n for n in init_notes if n not in notes]
     opts["native"] = native_functions(compiled, opts, notes)
+    from compiler.codegen.cache import take_notes
+
+    notes += [n for n in take_notes() if n not in notes]
     wall["native load"] = _time.perf_counter() - t
     stats = Stats(method=opts["method"], output_points=len(times), notes=notes, **init_stats)
-    integration = (HybridIntegration if hybrid else Integration)(compiled, events, opts, stats,
-                                                                 progress)
+    integration = (_hybrid_integration() if hybrid else Integration)(compiled, events, opts,
+                                                                     stats, progress)
     if compiled.n_states and not opts["native"]:  # scipy's import (~0.3 s cold): a phase
         t = _time.perf_counter()
         import scipy.integrate  # noqa: F401
         wall["scipy import"] = _time.perf_counter() - t
     t = _time.perf_counter()
-    values = integration.run(x0, times)
+    parameters = dict(zip(compiled.parameter_names, knowns))
+    names = events.output_names if hybrid else compiled.output_names
+    try:
+        values = integration.run(x0, times)
+    except SimulationError as e:
+        e.partial = integration.partial(times, Result, names, stats, parameters,
+                                        output_columns(compiled, names))
+        raise
     if hybrid:
         times, values = integration.rows(times, values)
     wall["integration"] = _time.perf_counter() - t - integration.output_wall
@@ -108,9 +152,24 @@ def simulate(compiled, start=None, stop=None, interval=None, tolerance=None, met
     wall["total"] = _time.perf_counter() - t_all
     stats.wall = wall
     stats.state_events, stats.time_events = events.state_events, events.time_events
-    parameters = dict(zip(compiled.parameter_names, knowns))
-    names = events.output_names if hybrid else compiled.output_names
     return Result(times, names, values, stats, parameters, output_columns(compiled, names))
+
+
+def _events(compiled, knowns, event_points):
+    """(the relation bookkeeping of the run, hybrid?)."""
+    if compiled.event_layout is None:
+        return Events(compiled, knowns), False
+    from compiler.runtime.hybrid import Hybrid  # discrete variables, when-clauses, samples
+
+    events = Hybrid(compiled, knowns)
+    events.record_events = bool(event_points)
+    return events, True
+
+
+def _hybrid_integration():
+    from compiler.runtime.hybrid import HybridIntegration
+
+    return HybridIntegration
 
 
 def native_functions(compiled, opts, notes):
@@ -174,7 +233,8 @@ def initial_state(compiled, events: Events, t0: float):
     """Consistent initial states with the relations settled (event iteration at t0)."""
     events.set_initial(True)
     for _ in range(MAX_INIT_EVENT_ITERATIONS):
-        x0, init_stats = initialize(compiled, events.fns, t0)
+        x0, init_stats = initialize(compiled, events.fns, t0,
+                                    getattr(events, "strict_init", False))
         if not events.set_values(events.evaluate(t0, x0)):
             break
     else:
@@ -202,8 +262,9 @@ def _options(compiled, start, stop, interval, tolerance, method) -> dict:
     tolerance = float(e_tol if tolerance is None else tolerance)
     if not 0 < tolerance < 1:
         raise UsageError(f"the tolerance must be between 0 and 1, not {tolerance:g}")
+    method = _method(method)
     return dict(start=start, stop=stop, interval=interval, tolerance=tolerance,
-                method=_method(method))
+                method=method, auto=method == DEFAULT_METHOD)
 
 
 def _method(method) -> str:
@@ -216,13 +277,17 @@ def _method(method) -> str:
                      f"{', '.join(METHODS + (DEFAULT_METHOD,))}")
 
 
-def max_step(opts) -> float:
-    """The longest step of the explicit methods: the output interval, with room for its
-    rounding (a segment of one interval between two samples is one step, not one and a
-    sliver). Their step can grow tenfold at once where the error estimate vanishes (a free
-    flight is a parabola), far past a relation that changes twice; the implicit methods grow
-    theirs gradually and keep their long steps on stiff models."""
-    return opts["interval"] * (1 + 1e-6) if opts["method"] in EXPLICIT else math.inf
+def max_step(opts, state_relations=()) -> float:
+    """The longest step: the output interval, with room for its rounding (a segment of one
+    interval between two samples is one step, not one and a sliver). The explicit methods'
+    step can grow tenfold at once where the error estimate vanishes (a free flight is a
+    parabola), far past a relation that changes twice; the implicit methods' steps grow to
+    the whole run there (Radau stepped over three flights of a bouncing ball), so they get
+    the bound too when the model has state relations (`state_relations`), and keep their
+    long steps on stiff models without. The relations are checked at INTERIOR points of each
+    step too (events.py): a relation true for over a quarter of a step is seen."""
+    bounded = opts["method"] in EXPLICIT or bool(state_relations)
+    return opts["interval"] * (1 + 1e-6) if bounded else math.inf
 
 
 def output_times(start: float, stop: float, interval: float) -> np.ndarray:
@@ -239,13 +304,17 @@ def output_times(start: float, stop: float, interval: float) -> np.ndarray:
     return times
 
 
-def record(outputs, times, states, values, k: int) -> None:
-    """Output variables at times[k:k+len(states)] from the states there."""
+def record(outputs, times, states, values, k: int, compiled=None) -> None:
+    """Output variables at times[k:k+len(states)] from the states there; a failure names
+    the equation when `compiled` (the model of `outputs`) is given."""
     for j, (t, x) in enumerate(zip(times.tolist(), states), start=k):
         try:
             values[j] = outputs(t, x)
         except (ArithmeticError, ValueError) as e:
-            raise SimulationError(f"evaluating the outputs failed at time {t:.10g}: {e}") from None
+            prefix = f"evaluating the outputs failed at time {t:.10g}"
+            if compiled is None:
+                raise SimulationError(f"{prefix}: {e}") from None
+            raise model_failure(compiled, e, prefix) from None
 
 
 class Integration:
@@ -261,12 +330,14 @@ class Integration:
         self.stats = stats
         self.progress = Progress(opts["start"], opts["stop"], progress)
         self.output_wall = 0.0
+        events.zeno_interval, events.zeno_stop = opts["interval"], opts["stop"]
 
     def run(self, x0, times) -> np.ndarray:
         # column-major: each variable's trajectory is contiguous (fast to fill and to read)
         extra = len(getattr(self.events, "output_names", self.c.output_names)) - \
             len(self.c.output_names)
         values = np.empty((len(times), self.c.n_output_values + extra), order="F")
+        self.values, self.filled = values, 0  # rows [0, filled) are evaluated (see partial)
         self.buffer = []
         if self.opts.get("native"):
             self.native_out = np.empty((len(times), self.c.n_states))
@@ -280,6 +351,20 @@ class Integration:
         finally:
             self.progress.close()
         return values
+
+    def partial(self, times, result, names, stats, parameters, columns):
+        """The Result of the rows recorded before a failure (evaluating what is buffered
+        where the model still can be), with a note in its stats that it is partial."""
+        try:
+            self.flush(self.values)
+        except (SimulationError, ArithmeticError, ValueError):
+            self.buffer = []
+        n = self.filled
+        stats.partial = True
+        stats.notes.append(f"the result is partial: the run failed after time "
+                           f"{times[n - 1] if n else times[0]:.10g} ({n} of {len(times)} "
+                           "output points)")
+        return result(times[:n], names, self.values[:n], stats, parameters, columns)
 
     def output(self, times, states, values, k) -> None:
         """Output points are buffered per segment: its relations hold for all of them."""
@@ -303,9 +388,10 @@ class Integration:
             bad = np.flatnonzero(~np.all(np.isfinite(block), axis=1))
             for j in bad.tolist():  # redo point by point: scalar code reports the failure
                 record(self.events.fns["outputs"], times[j:j + 1], states[j:j + 1], values,
-                       k + j)
+                       k + j, self.c)
         else:
-            record(self.events.fns["outputs"], times, states, values, k)
+            record(self.events.fns["outputs"], times, states, values, k, self.c)
+        self.filled = max(self.filled, k + len(times))
         self.output_wall += _time.perf_counter() - t0
 
     def without_states(self, times, values) -> None:
@@ -336,8 +422,8 @@ class Integration:
         try:
             message = solver.step()
         except (ArithmeticError, ValueError) as e:
-            raise SimulationError(f"evaluating the model failed after time "
-                                  f"{solver.t:.10g}: {e}") from None
+            raise model_failure(self.c, e, "evaluating the model failed after time "
+                                f"{solver.t:.10g}") from None
         if solver.status == "failed":
             raise SimulationError(f"the integrator {self.opts['method']} failed at time "
                                   f"{solver.t:.10g}: {message}")
@@ -374,7 +460,10 @@ class Integration:
         return k, solver.t, np.array(solver.y, dtype=float), False
 
     def note_stiffness(self, solver) -> None:
-        """Once per run (the check goes off for the rest of the solver's life)."""
+        """Under method auto: run again with FALLBACK_METHOD (StiffSwitch); else a note, once
+        per run (the check goes off for the rest of the solver's life)."""
+        if self.opts.get("auto"):
+            raise StiffSwitch(solver.t)
         solver.stiff_check = 0
         if not any("stiffness" in n for n in self.stats.notes):
             self.stats.notes.append(f"DOPRI5 detected stiffness at time {solver.t:.6g} (its "
@@ -386,10 +475,15 @@ class Integration:
         (k, (t, x) of the first state event or None)."""
         ev, nt = self.events, len(times)
         t, x, dense = solver.t, solver.y, None
-        crossed = ev.crossed(t, x)
-        if crossed:
+        crossed, b = ev.crossed(t, x), t
+        if ev.state_relations and t > a:  # a relation that changed and back inside the step
             dense = solver.dense_output()
-            t = ev.locate(dense, a, t, crossed)
+            inside, b_inside = ev.crossed_inside(dense, a, t)
+            if inside:
+                crossed, b = inside, b_inside
+        if crossed:
+            dense = dense or solver.dense_output()
+            t = ev.locate(dense, a, b, crossed)
             x = dense(t)
         if k < nt and times[k] <= t:
             j = int(np.searchsorted(times, t, side="right"))
@@ -412,7 +506,7 @@ class Integration:
         return NativeSolver(self.opts["native"], self.events, t0, x0, t_bound, tol,
                             tol * np.asarray(self.c.state_nominals), first_step,
                             stiff_check=True, eps=self.crossing_eps,
-                            max_step=max_step(self.opts))
+                            max_step=max_step(self.opts, self.events.state_relations))
 
     def solver(self, t0, x0, t_bound, first_step=None):
         """The native solver, or one of scipy's OdeSolvers."""
@@ -426,7 +520,7 @@ class Integration:
         method = self.opts["method"]
         tol = self.opts["tolerance"]
         kwargs = dict(rtol=tol, atol=tol * np.asarray(self.c.state_nominals),
-                      max_step=max_step(self.opts))
+                      max_step=max_step(self.opts, self.events.state_relations))
         if first_step:
             kwargs["first_step"] = first_step
         if method in STIFF and self.c.has_jacobian:
@@ -435,7 +529,8 @@ class Integration:
         try:
             return cls(self.events.fns["rhs"], t0, np.array(x0, dtype=float), t_bound, **kwargs)
         except (ArithmeticError, ValueError) as e:
-            raise SimulationError(f"evaluating the model failed at time {t0:.10g}: {e}") from None
+            raise model_failure(self.c, e, f"evaluating the model failed at time {t0:.10g}") \
+                from None
 
     def jacobian(self, method, t0, x0):
         """The generated Jacobian as scipy wants it: a callable, or a constant matrix."""
