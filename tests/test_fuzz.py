@@ -25,8 +25,9 @@ from pshev_dsl.library import Library
 ROOT = Path(__file__).resolve().parent.parent
 SOURCES = [ROOT / p for p in ("examples/first.pshev", "examples/pendulum.pshev",
                               "models/Blocks/Math.pshev",
-                              "tests/models/events.pshev", "tests/models/mass_spring.pshev",
+                              "tests/models/numbers.pshev", "tests/models/mass_spring.pshev",
                               "tests/models/rc_parallel.pshev", "tests/models/gear.pshev")]
+SLOW_SOURCES = SOURCES + [ROOT / "tests/models/events.pshev"]  # 13 hybrid models: seconds
 TOKEN = re.compile(r'"(?:[^"\\]|\\.)*"|//[^\n]*|\d+(?:\.\d*)?(?:[eE][-+]?\d+)?|\w+|[^\s\w]')
 NUMBERS = ("0", "-1", "1e400", "1e-320", "1099511627776", "0.5", "3", "100000000")
 TIME_LIMIT = 30.0  # seconds per mutant (the machine may be busy): more is a hang
@@ -67,9 +68,9 @@ def mutate(text: str, rng: random.Random) -> str:
     return text[:m.start()] + new + text[m.end():]
 
 
-def mutants(n: int, seed: int):
+def mutants(n: int, seed: int, sources=tuple(SOURCES)):
     rng = random.Random(seed)
-    texts = [(p, p.read_text(encoding="utf-8")) for p in SOURCES]
+    texts = [(p, p.read_text(encoding="utf-8")) for p in sources]
     for k in range(n):
         path, text = texts[k % len(texts)]
         yield path, mutate(text, rng)
@@ -121,9 +122,9 @@ def outcome(path: Path, compile_too: bool) -> str:
     return "ok"
 
 
-def fuzz(tmp_path, n: int, seed: int, compile_too: bool = False) -> None:
+def fuzz(tmp_path, n: int, seed: int, compile_too: bool = False, sources=tuple(SOURCES)):
     problems, errors = [], 0
-    for k, (source, text) in enumerate(mutants(n, seed)):
+    for k, (source, text) in enumerate(mutants(n, seed, sources)):
         path = tmp_path / f"m{k}_{source.name}"
         path.write_text(text, encoding="utf-8")
         found = outcome(path, compile_too)
@@ -147,9 +148,9 @@ def test_fuzz_check(tmp_path):
 
 @pytest.mark.slow
 def test_fuzz_check_slow(tmp_path):
-    fuzz(tmp_path, 2000, seed=1212)
+    fuzz(tmp_path, 2000, seed=1212, sources=SLOW_SOURCES)
 
 
 @pytest.mark.slow
 def test_fuzz_check_with_initialisation(tmp_path):
-    fuzz(tmp_path, 300, seed=2424, compile_too=True)
+    fuzz(tmp_path, 300, seed=2424, compile_too=True, sources=SLOW_SOURCES)
