@@ -1,4 +1,4 @@
-"""How deep a parsed file may nest: expressions, equations and statements, and classes.
+"""How deep a parsed file may nest: expressions, equations and statements, classes, modifiers.
 
 The compiler walks these trees recursively, and Python compiles the generated code only up to
 200 nested parentheses, so a file nested deeper than the limits here is a ParseError at the
@@ -16,18 +16,20 @@ from .diagnostics import ParseError
 MAX_EXPRESSION = 60
 MAX_STATEMENT = 100
 MAX_CLASS = 100
+MAX_MODIFIER = 50
 
 _EXPRESSIONS = (ast.Call, ast.BinaryOp, ast.UnaryOp, ast.IfExpr, ast.ArrayLit, ast.MatrixLit,
                 ast.Range, ast.Comprehension, ast.ComponentRef)
 _STATEMENTS = (ast.EqIf, ast.EqFor, ast.EqWhen, ast.StIf, ast.StFor, ast.StWhile, ast.StWhen)
 _KINDS = ((_EXPRESSIONS, 0, MAX_EXPRESSION, "expressions"),
           (_STATEMENTS, 1, MAX_STATEMENT, "if/for/when/while blocks"),
-          ((ast.ClassDef,), 2, MAX_CLASS, "classes"))
+          ((ast.ClassDef,), 2, MAX_CLASS, "classes"),
+          ((ast.ElementModification,), 3, MAX_MODIFIER, "modifiers"))
 
 
 def check(stored: ast.StoredDefinition) -> None:
     """Raise a ParseError at the first node nested deeper than its limit."""
-    stack = [(stored, (0, 0, 0))]
+    stack = [(stored, (0, 0, 0, 0))]
     while stack:
         node, depth = stack.pop()
         for child in _children(node):
