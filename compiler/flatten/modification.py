@@ -56,7 +56,7 @@ def _insert(subs: dict, path: list, sub: Mod, span) -> None:
         inner = subs.get(head, EMPTY)
         nested = dict(inner.subs)
         _insert(nested, path[1:], sub, span)
-        subs[head] = replace(inner, subs=nested)
+        subs[head] = replace(inner, subs=nested, span=inner.span or span)  # `a.b = 1`: at it
         return
     if head in subs:
         subs[head] = merge(sub, subs[head], allow_final=True)
