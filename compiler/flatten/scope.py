@@ -53,32 +53,47 @@ class Scope:
         return self._bases
 
     def local_class(self, name: str) -> Optional["Scope"]:
-        """A nested class `name` declared here or inherited, else None."""
+        """A nested class `name` declared here or inherited, else None: this class first,
+        then its bases in order, each with its own bases (depth first, without recursion)."""
+        stack, seen = [self], set()
+        while stack:
+            scope = stack.pop()
+            if id(scope) in seen:
+                continue
+            seen.add(id(scope))
+            found = scope._own_class(name)
+            if found is not None:
+                return found
+            stack.extend(reversed(scope.bases()))
+        return None
+
+    def _own_class(self, name: str) -> Optional["Scope"]:
         el = self.cls.element_named(name)
         if isinstance(el, ast.ClassDef):
             return self.library.scope(el, self, f"{self.qualname}.{name}")
         lib = self.library.lookup(f"{self.qualname}.{name}")
         if lib is not None:
             return self.library.scope(lib, self, f"{self.qualname}.{name}")
-        for b in self.bases():
-            found = b.local_class(name)
-            if found is not None:
-                return found
         return None
 
     def imported(self, name: str) -> Optional[str]:
         """The qualified name that an import of this class makes `name` stand for."""
+        found = self.import_of(name)
+        return found[0] if found else None
+
+    def import_of(self, name: str) -> Optional[tuple]:
+        """(qualified name, the Import) for a `name` that an import of this class defines."""
         for e in self.cls.elements:
             if not isinstance(e, ast.Import):
                 continue
             if e.alias == name:
-                return e.name
+                return e.name, e
             if e.wildcard and self.library.lookup(f"{e.name}.{name}") is not None:
-                return f"{e.name}.{name}"
+                return f"{e.name}.{name}", e
             if name in e.names:
-                return f"{e.name}.{name}"
+                return f"{e.name}.{name}", e
             if not e.alias and not e.wildcard and not e.names and e.name.split(".")[-1] == name:
-                return e.name
+                return e.name, e
         return None
 
 
@@ -139,9 +154,9 @@ def _lookup_first(scope: Scope, name: str, global_: bool) -> Optional[Scope]:
         local = s.local_class(name)
         if local is not None:
             return local
-        q = s.imported(name)
-        if q is not None:
-            return top_scope(library, q)
+        found = s.import_of(name)
+        if found is not None:
+            return top_scope(library, found[0], found[1].span)
         s = s.parent
     if library.lookup(name) is not None:
         return top_scope(library, name)
@@ -162,7 +177,9 @@ def enumeration_of(scope: Optional[Scope], ref: ast.ComponentRef) -> Optional[Sc
 
 
 def _path_to(start: Scope, target: Scope) -> Optional[list]:
-    """The chain of base classes from `start` to `target` (both included), or None."""
+    """The chain of base classes from `start` to `target` (both included), or None.  Only
+    bases already resolved are followed (resolving more here would recurse once per class
+    of a long chain); a cycle is still found, by the last of its classes to be resolved."""
     stack, seen = [[start]], set()
     while stack:
         path = stack.pop()
@@ -171,7 +188,7 @@ def _path_to(start: Scope, target: Scope) -> Optional[list]:
         if id(path[-1]) in seen:
             continue
         seen.add(id(path[-1]))
-        stack.extend(path + [b] for b in path[-1].bases())
+        stack.extend(path + [b] for b in (path[-1]._bases or ()))
     return None
 
 
