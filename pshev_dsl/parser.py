@@ -139,7 +139,10 @@ def _parser():
 
 def _grammar_cache():
     """Where lark keeps the parser tables: $PSHEV_CACHE, else ~/.cache/pshev (as the compiled
-    code); lark checks a hash of the grammar inside, so a changed grammar is rebuilt."""
+    code); lark checks a hash of the grammar inside, so a changed grammar is rebuilt. lark's
+    cache is a pickle: where the file or its folder belongs to another user or is writable by
+    others, or the folder cannot be made, no cache is used (never lark's shared temporary
+    folder), and the tables are built in memory."""
     import os
     import sys
 
@@ -148,11 +151,23 @@ def _grammar_cache():
     root = os.environ.get("PSHEV_CACHE")
     folder = Path(root) if root else Path.home() / ".cache" / "pshev"
     try:
-        folder.mkdir(parents=True, exist_ok=True)
+        folder.mkdir(mode=0o700, parents=True, exist_ok=True)
     except OSError:
-        return True  # lark's own place in the temporary directory
+        return False
     version = f"lark{lark.__version__}-py{sys.version_info[0]}{sys.version_info[1]}"
-    return str(folder / f"grammar-{version}.lark-cache")
+    path = folder / f"grammar-{version}.lark-cache"
+    return str(path) if _private(folder) and (not path.exists() or _private(path)) else False
+
+
+def _private(path: Path) -> bool:
+    """Owned by this user and not writable by group or others."""
+    import os
+
+    try:
+        st = path.stat()
+    except OSError:
+        return False
+    return st.st_uid == os.getuid() and not st.st_mode & 0o022
 
 
 def _keyword_types(parser) -> dict[str, str]:

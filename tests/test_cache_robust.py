@@ -140,3 +140,23 @@ def test_an_untrusted_numba_cache_compiles_in_a_private_folder(tmp_path):
     assert any("not loaded from the cache" in n for n in cache.take_notes())
     res = api.load(write(tmp_path)).simulate(stop=1.0, method="DOPRI5", progress=False)
     np.testing.assert_allclose(res["x"], np.exp(-res.time), rtol=1e-5)
+
+
+def test_the_grammar_cache_of_a_writable_folder_is_not_loaded(tmp_path, monkeypatch):
+    """lark's parser tables are a pickle: in a group/world-writable cache folder, or as a
+    world-writable file, they are neither read nor written (the tables are built in memory)."""
+    import os
+
+    from pshev_dsl import parser
+
+    folder = tmp_path / "shared"
+    folder.mkdir()
+    monkeypatch.setenv("PSHEV_CACHE", str(folder))
+    assert parser._grammar_cache()  # private: used
+    os.chmod(folder, 0o777)
+    assert parser._grammar_cache() is False
+    os.chmod(folder, 0o700)
+    path = parser._grammar_cache()
+    open(path, "wb").write(b"not a pickle")
+    os.chmod(path, 0o666)
+    assert parser._grammar_cache() is False
