@@ -136,17 +136,10 @@ def _check_numbers(args):
 
 
 def _overrides(items) -> tuple:
-    """`--param NAME=VALUE` items as ((name, float), ...)."""
-    out = {}
-    for item in items:
-        name, sep, value = item.partition("=")
-        if not sep or not name.strip():
-            raise UsageError(f"--param takes NAME=VALUE (got '{item}')")
-        try:
-            out[name.strip()] = float(value)
-        except ValueError:
-            raise UsageError(f"--param {name.strip()}: '{value}' is not a number") from None
-    return tuple(out.items())
+    """`--param NAME=VALUE` items as ((name, value), ...), parsed as `pshev simulate` does."""
+    from pshev_dsl.cli import _param
+
+    return tuple(dict(_param(item) for item in items).items())
 
 
 def _check_names(compiled, overrides) -> None:
