@@ -108,7 +108,7 @@ def _header(best: Trial, metric: str) -> list[str]:
     return [
         "// Written by `python -m compiler.mt.calibrate` (the rule in its docstring): the ADFC and",
         f"// TCRL settings with the least worst-drive {what} of TCRL-ADFC on the training",
-        f"// drives {TRAINING} (not study cases); |jerk| max there {best.jerk_max:.3f} m/s^3.",
+        f"// drives {TRAINING} (not study cases); {what} there {best.jerk_max:.3f} m/s^3.",
     ]
 
 
