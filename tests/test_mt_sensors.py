@@ -6,7 +6,6 @@ import math
 import os
 
 import numpy as np
-import pytest
 
 HERE = os.path.dirname(__file__)
 MODELS = os.path.join(HERE, "models", "sensors.pshev")
