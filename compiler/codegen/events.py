@@ -80,8 +80,8 @@ def hybrid_names(dae, bound: tuple) -> tuple:
             seen.add(name)
             out.append(name)
 
-    for v in dae.variables:
-        if v.kind == "discrete":
+    for v in dae.variables:  # an undriven top-level input is a known held at its start
+        if v.kind in ("discrete", "input"):
             add(v.name)
     for r in dae.relations:
         add(r.symbol.name)
@@ -400,8 +400,20 @@ class EventCode:
                 lines.append(f"{inner}pass")
             numbered = [(a, numbering.get((k, b, i))) for i, a in enumerate(actions)]
             for a, number in _branch_order(numbered, self.real, clause.algorithm):
-                lines += self.action_lines(a, pr, inner, number)
+                lines += self._located(clause, self.action_lines, a, pr, inner, number)
         return lines
+
+    @staticmethod
+    def _located(clause, fn, *args):
+        """fn(*args); a CodegenError without a location gets the when-clause's."""
+        from compiler.codegen.printer import CodegenError
+
+        try:
+            return fn(*args)
+        except CodegenError as err:
+            if getattr(err, "span", None) is None and getattr(clause, "span", None) is not None:
+                raise CodegenError(err.message, clause.span) from None
+            raise
 
     def action_lines(self, a, pr, ind, number) -> list:
         kind = a[0]
