@@ -54,23 +54,15 @@ def run(args) -> int:
     from compiler.mt import cases as C
     from compiler.mt import report, study
 
-    strategies, case_names, dste = _selection(args, C)
-    _check_numbers(args)
+    _selection(args, C)  # unknown cases or strategies fail before the compile
     overrides = _overrides(args.param)
+    _check_numbers(args)
     outputs.folder(args.out)  # before the study, which takes a while
     compiled = _compiled(C.MODELS[args.plant])
     _check_names(compiled, overrides)
-    if args.speeds or args.all:
-        case_names += ["v20", "v50"]
-    specs = study.default_specs(case_names, strategies, args.jset, args.seed, overrides)
-    if dste:  # the observer check of Fig 16 runs with the full DCCS
-        specs += study.default_specs(["dste_a", "dste_b"], [3], args.jset, args.seed, overrides)
-    if args.jset_sweep:
-        specs += study.jset_specs([2, 3], overrides=overrides)
     gain = _committed_gain(compiled)
-    if args.gain_sweep:
-        specs += study.gain_specs(gain, overrides=overrides)
-    every = study.run_all(compiled, specs, progress=False if args.quiet else None,
+    every = study.run_all(compiled, _specs(args, overrides, gain),
+                          progress=False if args.quiet else None,
                           start=args.start, stop=args.stop, arms_window=args.arms_window,
                           method=args.method or C.METHOD_BY_PLANT[args.plant])
     runs = [r for r in every if not r.spec.tag]
@@ -79,35 +71,40 @@ def run(args) -> int:
     checks = _checks(runs)
     with outputs.writing(args.out):
         csvs = [study.write_csv(r, args.out) for r in every]
-        figures = [] if args.no_figures else _figures(runs, args.out)
-        if sweep and not args.no_figures:
-            from compiler.mt import figures as F
-
-            figures.append(F.fig_jset_sweep(sweep, args.out))
-        if gains and not args.no_figures:
-            from compiler.mt import figures as F
-
-            figures.append(F.fig_dste_gain(gains, args.out, gain[3:]))
+        figures = [] if args.no_figures else _figures(runs, args.out, sweep, gains, gain)
     if args.json:
         doc = report.as_json(runs, args.jset, args.arms_window)
-        doc["checks"] = checks
-        doc["jset_sweep"] = _sweep_rows(sweep)
-        doc["plant"] = args.plant
-        doc["params"] = dict(overrides)
-        doc["files"] = {"csv": csvs, "figures": figures}
+        doc.update(checks=checks, jset_sweep=_sweep_rows(sweep), plant=args.plant,
+                   gain_sweep=_gain_rows(gains, gain[3:]), params=dict(overrides),
+                   files={"csv": csvs, "figures": figures})
         print(json.dumps(doc, indent=2, default=float))
         return 0
     print(report.text(runs, args.jset, args.arms_window))
     print()
-    for line in _check_lines(checks):
-        print(line)
-    for line in _sweep_lines(_sweep_rows(sweep)):
-        print(line)
-    for line in _gain_lines(gains, gain[3:]):
+    for line in (_check_lines(checks) + _sweep_lines(_sweep_rows(sweep))
+                 + _gain_lines(_gain_rows(gains, gain[3:]))):
         print(line)
     print(_speed_line(runs or every, C, study))
     print(f"wrote {len(csvs)} CSV file(s) and {len(figures)} figure(s) to {args.out}/")
     return 0
+
+
+def _specs(args, overrides, gain) -> list:
+    """The runs the options ask for: cases x strategies, then Fig 16 and the sweeps."""
+    from compiler.mt import cases as C
+    from compiler.mt import study
+
+    strategies, case_names, dste = _selection(args, C)
+    if args.speeds or args.all:
+        case_names += ["v20", "v50"]
+    specs = study.default_specs(case_names, strategies, args.jset, args.seed, overrides)
+    if dste:  # the observer check of Fig 16 runs with the full DCCS
+        specs += study.default_specs(["dste_a", "dste_b"], [3], args.jset, args.seed, overrides)
+    if args.jset_sweep:
+        specs += study.jset_specs([2, 3], overrides=overrides)
+    if args.gain_sweep:
+        specs += study.gain_specs(gain, overrides=overrides)
+    return specs
 
 
 def _selection(args, C):
@@ -193,20 +190,28 @@ def _committed_gain(compiled) -> tuple:
     return (g[0], g[1], g[0] * g[2] + g[1] * g[3], g[2], g[3])
 
 
-def _gain_lines(gains, G) -> list[str]:
+def _gain_rows(gains, G) -> list[dict]:
     from compiler.mt.metrics import observer_check
 
-    if not gains:
-        return []
-    lines = ["DSTE gain sweep (Fig 16(a) case, TCRL-ADFC): L*G, K_R, max DSTE error, |jerk| max"]
+    rows = []
     for r in gains:
         over = dict(r.spec.overrides)
-        lg = over["dccs.dste.gain.l1"] * G[0] + over["dccs.dste.gain.l2"] * G[1]
         chk = observer_check(r.result.time, r.result["dccs.dste.T_S_hat"],
                              4.044 * r.result["plant.tau_TI"], r.spec.t_mt)
-        kr = over.get("dccs.K_R", "cal")
-        lines.append(f"  {lg:10.4g} 1/s  K_R {kr!s:5s} {100 * chk.share:7.2f} %  "
-                     f"{r.metrics.jerk_max:7.2f} m/s^3")
+        rows.append({"LG": over["dccs.dste.gain.l1"] * G[0] + over["dccs.dste.gain.l2"] * G[1],
+                     "K_R": over.get("dccs.K_R"), "dste_share": chk.share,
+                     "jerk_max": r.metrics.jerk_max})
+    return rows
+
+
+def _gain_lines(rows) -> list[str]:
+    if not rows:
+        return []
+    lines = ["DSTE gain sweep (Fig 16(a) case, TCRL-ADFC): L*G, K_R, max DSTE error, |jerk| max"]
+    for r in rows:
+        kr = "cal" if r["K_R"] is None else f"{r['K_R']:g}"
+        lines.append(f"  {r['LG']:10.4g} 1/s  K_R {kr:5s} {100 * r['dste_share']:7.2f} %  "
+                     f"{r['jerk_max']:7.2f} m/s^3")
     return lines
 
 
@@ -259,10 +264,14 @@ def _speed_line(runs, C, study):
     return "speed: " + "; ".join(parts) + once
 
 
-def _figures(runs, out):
+def _figures(runs, out, sweep=(), gains=(), gain=None):
     from compiler.mt import figures as F
 
     paths = []
+    if sweep:
+        paths.append(F.fig_jset_sweep(sweep, out))
+    if gains:
+        paths.append(F.fig_dste_gain(gains, out, gain[3:]))
     nominal = {r.spec.strategy: r for r in runs if r.spec.case.name == "nominal"}
     if 1 in nominal:
         paths.append(F.fig17_power_sources(nominal[1], out))
