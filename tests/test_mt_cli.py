@@ -42,6 +42,14 @@ def test_text_table_names_the_paper(tmp_path, capsys):
     (["--strategy", "ADFC"], "unknown strategy"),
     (["--jset", "0"], "--jset must be positive"),
     (["--start", "4", "--stop", "3.9"], "--stop must be after --start"),
+    (["--param", "j_set=0"], "--param j_set must be positive"),
+    (["--param", "t_MT=100"], "must lie in the run"),
+    (["--stop", "3.4"], "must lie in the run"),
+    (["--param", "noise_seed=1.5"], "must be a whole number"),
+    (["--param", "noise=-1"], "--param noise must be"),
+    (["--param", "persons=nan"], "is not a finite number"),
+    (["--param", "v_kmh"], "NAME=VALUE"),
+    (["--param", "bogus=1"], "no such parameter"),
 ])
 def test_bad_input_exits_with_status_2(args, words):
     done = subprocess.run([sys.executable, "-m", "pshev_dsl", "mt", "--quiet", *args],

@@ -60,6 +60,7 @@ def run(args) -> int:
     outputs.folder(args.out)  # before the study, which takes a while
     compiled = _compiled(C.MODELS[args.plant])
     _check_names(compiled, overrides)
+    _check_values(dict(overrides), args, compiled.experiment)
     gain = _committed_gain(compiled)
     every = study.run_all(compiled, _specs(args, overrides, gain),
                           progress=False if args.quiet else None,
@@ -145,6 +146,37 @@ def _check_names(compiled, overrides) -> None:
         if known and name not in known:
             raise UsageError(f"--param {name}: no such parameter of the scenario (try v_kmh, "
                              "t_MT, j_set, persons, slope, noise_seed, noise)")
+
+
+# name -> (test, what it must be) for the scenario parameters whose range the study needs
+_RANGES = {
+    "j_set": (lambda v: v > 0, "positive"),
+    "noise": (lambda v: v >= 0, "0 (ideal sensors) or more"),
+    "noise_seed": (lambda v: v >= 0 and v == int(v), "a whole number, 0 or more"),
+    "v_kmh": (lambda v: v >= 0, "0 or more"),
+    "strategy": (lambda v: v in (1, 2, 3), "1, 2 or 3"),
+}
+
+
+def _check_values(over: dict, args, experiment) -> None:
+    """Every --param value is a finite number in the range the study needs, and the MT
+    request falls inside the run (its metrics are taken from the request on)."""
+    import math
+
+    for name, value in over.items():
+        if not math.isfinite(float(value)):
+            raise UsageError(f"--param {name}: {value} is not a finite number")
+        test, what = _RANGES.get(name, (lambda v: True, ""))
+        if not test(float(value)):
+            raise UsageError(f"--param {name} must be {what} (got {value:g})")
+    start = experiment[0] if args.start is None else args.start
+    stop = experiment[1] if args.stop is None else args.stop
+    from compiler.mt.cases import T_MT
+
+    t_mt = float(over.get("t_MT", T_MT))
+    if not start <= t_mt < stop:
+        raise UsageError(f"the MT request t_MT = {t_mt:g} s must lie in the run "
+                         f"[{start:g}, {stop:g}) s (--param t_MT, --start, --stop)")
 
 
 def _compiled(model):
