@@ -133,6 +133,11 @@ def test_the_controller_reads_the_plant_only_through_the_sensors():
             text = str(branch)
             if "dccs." in text:
                 assert "plant." not in text, text[:200]
+    # no parameter of the controller is computed from the plant's (its model is its own)
+    for v in flat.variables:
+        if v.name.startswith("dccs.") and v.binding is not None:
+            used = {str(x) for x in getattr(v.binding, "free_symbols", ())}
+            assert not any(n.startswith("plant.") for n in used), (v.name, v.binding)
     # every plant variable reaches the controller only through a sensor block
     plant_side = [e for e in flat.equations if any(s.startswith("plant.") for s in _symbols(e))
                   and any(s.startswith("dccs.") for s in _symbols(e))]
