@@ -287,22 +287,13 @@ def _write(res, args, what: str, model=None) -> None:
         mat = args.out.lower().endswith(".mat")
         texts = model.descriptions() if mat and model is not None else None
         with outputs.writing(args.out):
-            res.save(args.out, args.vars, texts) if mat else res.to_csv(args.out, args.vars)
+            if mat:
+                res.save(args.out, args.vars, texts)
+            else:
+                res.to_csv(args.out, args.vars)
         print(f"wrote {args.out} ({len(res.time)} points){what}", file=sys.stderr)
-    else:
-        _csv_to_stdout(res, args.vars)
-
-
-def _csv_to_stdout(res, patterns) -> None:
-    """The CSV on standard output (Result.to_csv writes to a named file only)."""
-    import tempfile
-    with tempfile.TemporaryDirectory(prefix="pshev-") as tmp:
-        path = f"{tmp}/result.csv"
-        with outputs.writing(path):
-            res.to_csv(path, patterns)
-        with open(path, encoding="utf-8") as f:
-            for line in f:
-                sys.stdout.write(line)
+    else:  # a closed pipe is handled in main()
+        res.to_csv(sys.stdout, args.vars)
 
 
 def _param(text: str):
