@@ -12,7 +12,7 @@ lever) or as the modifiers of PSHEV.Scenarios.ModeTransitionCompliant (compliant
 tests/test_mt_calibration.py checks that the committed record is what the rule picks on the
 grid's points it re-runs.
 
-    python -m compiler.mt.calibrate [--plant ideal|compliant] [OUT.pshev]
+    pshev calibrate [--plant ideal|compliant] [--out FILE.pshev]
 """
 from __future__ import annotations
 
@@ -106,7 +106,7 @@ def calibrate(compiled, plan: Plan = PLANS["ideal"], progress=None) -> list[Tria
 def _header(best: Trial, metric: str) -> list[str]:
     what = "felt jerk (<= 100 Hz)" if metric == "felt" else "|jerk| max"
     return [
-        "// Written by `python -m compiler.mt.calibrate` (the rule in its docstring): the ADFC and",
+        "// Written by `pshev calibrate` (the rule of compiler/mt/calibrate.py): the ADFC and",
         f"// TCRL settings with the least worst-drive {what} of TCRL-ADFC on the training",
         f"// drives {TRAINING} (not study cases); {what} there {best.jerk_max:.3f} m/s^3.",
     ]
@@ -131,27 +131,3 @@ def compliant_scenario_text(best: Trial) -> str:
         "  annotation(experiment(StartTime=3.0, StopTime=5.5, Interval=0.001, "
         "Tolerance=1e-6));",
         "end ModeTransitionCompliant;"]) + "\n"
-
-
-def main(argv=None) -> None:
-    import argparse
-    import sys
-
-    from pshev_dsl.commands.mt import _compiled
-
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--plant", default="ideal", choices=sorted(PLANS))
-    ap.add_argument("out", nargs="?", default="/dev/stdout")
-    args = ap.parse_args(argv)
-    plan = PLANS[args.plant]
-    trials = calibrate(_compiled(plan.model), plan,
-                       progress=lambda t: print(t.setting, round(t.jerk_max, 3),
-                                                file=sys.stderr, flush=True))
-    text = (record_text(trials[0], plan.metric) if args.plant == "ideal"
-            else compliant_scenario_text(trials[0]))
-    with open(args.out, "w", encoding="utf-8") as f:
-        f.write(text)
-
-
-if __name__ == "__main__":
-    main()

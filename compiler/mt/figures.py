@@ -273,24 +273,19 @@ def fig_jset_sweep(sweep, out_dir):
     return _save(fig, out_dir, "fig_jset_sweep.png")
 
 
-def fig_dste_gain(sweep, out_dir, G):
-    """DSTE error (share of the max drive-shaft torque) and |jerk| max against L*G."""
-    from .metrics import observer_check
-
+def fig_dste_gain(rows, out_dir):
+    """DSTE error (share of the max drive-shaft torque) and |jerk| max against L*G; rows as
+    pshev_dsl/commands/mt.py's _gain_rows (LG, K_R, dste_share, jerk_max)."""
     plt = _plt()
     fig, (a, b) = plt.subplots(1, 2, figsize=(10, 3.6))
     groups = {}
-    for r in sweep:
-        over = dict(r.spec.overrides)
-        lg = over["dccs.dste.gain.l1"] * G[0] + over["dccs.dste.gain.l2"] * G[1]
-        chk = observer_check(r.result.time, r.result["dccs.dste.T_S_hat"],
-                             4.044 * r.result["plant.tau_TI"], r.spec.t_mt)
-        key = "K_R = %g" % over["dccs.K_R"] if "dccs.K_R" in over else "K_R calibrated"
-        groups.setdefault(key, []).append((lg, 100 * chk.share, r.metrics.jerk_max))
-    for key, rows in groups.items():
-        rows.sort()
-        a.loglog([x[0] for x in rows], [x[1] for x in rows], "o-", label=key)
-        b.semilogx([x[0] for x in rows], [x[2] for x in rows], "o-", label=key)
+    for r in rows:
+        key = "K_R calibrated" if r["K_R"] is None else "K_R = %g" % r["K_R"]
+        groups.setdefault(key, []).append((r["LG"], 100 * r["dste_share"], r["jerk_max"]))
+    for key, pts in groups.items():
+        pts.sort()
+        a.loglog([x[0] for x in pts], [x[1] for x in pts], "o-", label=key)
+        b.semilogx([x[0] for x in pts], [x[2] for x in pts], "o-", label=key)
     a.axhline(3, color="k", lw=0.6, ls=":", label="3 % (paper)")
     a.set_xlabel("DSTE gain L*G (1/s)")
     a.set_ylabel("max DSTE error (% of max torque)")

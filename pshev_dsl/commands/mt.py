@@ -70,20 +70,21 @@ def run(args) -> int:
     sweep = [r for r in every if r.spec.tag.startswith("_j")]
     gains = [r for r in every if r.spec.tag.startswith("_L")]
     checks = _checks(runs)
+    gain_rows = _gain_rows(gains, gain[3:])
     with outputs.writing(args.out):
         csvs = [study.write_csv(r, args.out) for r in every]
-        figures = [] if args.no_figures else _figures(runs, args.out, sweep, gains, gain)
+        figures = [] if args.no_figures else _figures(runs, args.out, sweep, gain_rows)
     if args.json:
         doc = report.as_json(runs, args.jset, args.arms_window)
         doc.update(checks=checks, jset_sweep=_sweep_rows(sweep), plant=args.plant,
-                   gain_sweep=_gain_rows(gains, gain[3:]), params=dict(overrides),
+                   gain_sweep=gain_rows, params=dict(overrides),
                    files={"csv": csvs, "figures": figures})
         print(json.dumps(doc, indent=2, default=float))
         return 0
     print(report.text(runs, args.jset, args.arms_window))
     print()
     for line in (_check_lines(checks) + _sweep_lines(_sweep_rows(sweep))
-                 + _gain_lines(_gain_rows(gains, gain[3:]))):
+                 + _gain_lines(gain_rows)):
         print(line)
     print(_speed_line(runs or every, C, study))
     print(f"wrote {len(csvs)} CSV file(s) and {len(figures)} figure(s) to {args.out}/")
@@ -141,9 +142,9 @@ def _overrides(items) -> tuple:
 
 
 def _check_names(compiled, overrides) -> None:
-    known = set(getattr(compiled, "parameter_names", ()))
+    known = set(compiled.parameter_names)
     for name, _ in overrides:
-        if known and name not in known:
+        if name not in known:
             raise UsageError(f"--param {name}: no such parameter of the scenario (try v_kmh, "
                              "t_MT, j_set, persons, slope, noise_seed, noise)")
 
@@ -296,14 +297,14 @@ def _speed_line(runs, C, study):
     return "speed: " + "; ".join(parts) + once
 
 
-def _figures(runs, out, sweep=(), gains=(), gain=None):
+def _figures(runs, out, sweep=(), gain_rows=()):
     from compiler.mt import figures as F
 
     paths = []
     if sweep:
         paths.append(F.fig_jset_sweep(sweep, out))
-    if gains:
-        paths.append(F.fig_dste_gain(gains, out, gain[3:]))
+    if gain_rows:
+        paths.append(F.fig_dste_gain(gain_rows, out))
     nominal = {r.spec.strategy: r for r in runs if r.spec.case.name == "nominal"}
     if 1 in nominal:
         paths.append(F.fig17_power_sources(nominal[1], out))
