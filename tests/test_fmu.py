@@ -86,6 +86,35 @@ def test_a_parameter_fixed_at_export_reaches_the_fmu(tmp_path):
     np.testing.assert_allclose(r["x"], np.exp(-3 * r["time"]), atol=1e-6)
 
 
+@pytest.mark.parametrize("kind", ["me", "cs"])
+def test_a_state_start_value_set_in_the_fmu_is_used(tmp_path, kind):
+    """Decay's x is initial="exact": FMPy sets its start to 2.5 before initialization and
+    the FMU runs x = 2.5 exp(-a t), a = 2 (within 1e-6)."""
+    fmu = export(tmp_path, NATIVE, "--model", "Decay", "--kind", kind)
+    assert variables(fmu)["x"].initial == "exact"
+    r = fmpy.simulate_fmu(str(fmu), stop_time=1.0, output=["x"], output_interval=0.01,
+                          relative_tolerance=1e-8, start_values={"x": 2.5})
+    np.testing.assert_allclose(r["x"], 2.5 * np.exp(-2 * r["time"]), atol=1e-6)
+
+
+def test_the_states_of_a_hybrid_fmu_are_calculated_not_settable(tmp_path):
+    """A hybrid FMU fixes the discrete start values at export, and they depend on the states:
+    its states are initial="calculated" with no start (FMI 2.0: not settable), listed among
+    the initial unknowns, and the FMU validates; FMPy refuses to set one."""
+    from fmpy import read_model_description
+
+    fmu = export(tmp_path, EVENTS, "--model", "SampledPI")
+    md = read_model_description(str(fmu))
+    w = next(v for v in md.modelVariables if v.name == "w")
+    assert (w.initial, w.start) == ("calculated", None)
+    assert w in [u.variable for u in md.initialUnknowns]
+    from fmpy.validation import validate_fmu
+
+    assert validate_fmu(str(fmu)) == []
+    with pytest.raises(Exception, match="w"):
+        fmpy.simulate_fmu(str(fmu), stop_time=0.01, start_values={"w": 1.0})
+
+
 def test_models_whose_events_the_c_loop_cannot_take_are_refused(tmp_path, capsys):
     """terminate() in a when-branch and assert() are pshev's Python event loop's: refused at
     export with the reason; a wrong file name too; no file is written."""

@@ -5,7 +5,8 @@ The FMU carries the same C model functions as the C back end (codegen/emit_c.py:
 crossings from the native text, outputs from the generated Python module), with the values
 they read fixed at export: the parameters (given with --param or their defaults) and the
 initial state that pshev's own initialization computes for them. Inside the FMU:
-* the states' start values may be set before initialization (fmi2SetReal); parameters are
+* the states' start values may be set before initialization (fmi2SetReal; in a hybrid model
+  they are `initial="calculated"`: the discrete start values fixed at export depend on them); parameters are
   `calculatedParameter`s (they are read, not set: the initial equations are solved at
   export, in Python, and a changed parameter would need them solved again);
 * the relations (`x > 0`, `time < T`) are the event indicators (lhs - rhs); at an event the
@@ -302,7 +303,10 @@ def _model_description(model, compiled, parts, ident, guid, kind) -> str:
                           for a, i in rows)
     ders = [index[d] for d in compiled.derivative_names]
     first = len(_recorded(compiled, parts)) + 1  # the parameters' rows follow the variables
-    initial = sorted(set(ders) | set(range(first, first + len(compiled.parameter_names))))
+    initial = set(ders) | set(range(first, first + len(compiled.parameter_names)))
+    if parts.get("hybrid"):  # the states are calculated (not settable): initial unknowns too
+        initial |= {index[x] for x in compiled.state_names if x in index}
+    initial = sorted(initial)
     unit_defs = "\n".join(f"    <Unit name={quoteattr(u)}/>" for u in sorted(units))
     if unit_defs:
         unit_defs = f"  <UnitDefinitions>\n{unit_defs}\n  </UnitDefinitions>\n"
@@ -316,8 +320,9 @@ def _model_description(model, compiled, parts, ident, guid, kind) -> str:
 
 def _variable_rows(compiled, parts, texts):
     """(ScalarVariable (attributes, Real attributes) of each result variable, name -> its
-    1-based index, the units used). A state's first name carries its start value; each
-    derivative names its state's index."""
+    1-based index, the units used). A state's first name carries its start value (settable
+    before initialization); in a hybrid model the states are calculated, since the discrete
+    start values fixed at export depend on them. Each derivative names its state's index."""
     cols = _state_columns(compiled, parts)
     states = set(compiled.state_names)
     der_of = dict(zip(compiled.derivative_names, compiled.state_names))
@@ -331,7 +336,7 @@ def _variable_rows(compiled, parts, texts):
         attrs, inner = _described(name, vr, texts, units)
         if name in discrete:  # changes at events only
             attrs += ' causality="local" variability="discrete" initial="calculated"'
-        elif name in states and vr not in started:
+        elif name in states and vr not in started and not parts.get("hybrid"):
             started.add(vr)
             attrs += ' causality="local" variability="continuous" initial="exact"'
             inner += f' start="{x0[name]!r}"'
