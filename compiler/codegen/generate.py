@@ -423,7 +423,7 @@ class Generator:
                 except CodegenError as e:
                     raise CodegenError(f"the binding of parameter '{name}' uses something that "
                                        f"is not an earlier parameter ({e.message})") from None
-                lines.append(f"    {code} = {text} if g[{i}] is None else g[{i}]")
+                lines.append(f"    {code} = ({text}) if g[{i}] is None else g[{i}]")
             earlier[name] = code
         lines.append(f"    return [{', '.join(f'p{i}' for i in range(len(params)))}]")
         return lines
