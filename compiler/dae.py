@@ -170,6 +170,7 @@ class DAE:
     evaluated: tuple = ()  # parameters evaluated when compiled (flatten/zeros.py): names
     structural: tuple = ()  # parameters the structure depends on (array sizes, conditions of
     #                         components, if-equations, Evaluate = true, zeros.py): names
+    final: tuple = ()  # final parameters (not settable by a value): (name, "file:line:col")
 
     def var(self, name: str) -> DaeVar:
         for v in self.variables:
@@ -218,7 +219,9 @@ def from_flat(flat) -> DAE:
                flat.samples, experiment, assertions=flat.assertions,
                delays=flat.delays, functions=flat.functions, evaluated=flat.evaluated,
                structural=tuple(v.name for v in flat.variables
-                                if v.structural and v.variability == "parameter"))
+                                if v.structural and v.variability == "parameter"),
+               final=tuple((v.name, v.final) for v in flat.variables
+                           if v.final and v.variability == "parameter"))
 
 
 def _dae_var(v) -> DaeVar:

@@ -4,6 +4,7 @@ parameter bound to it; the bindings that are not overridden are computed as writ
 Found in session 6: `p = (binding) if g is None else g` was written without the parentheses,
 so a binding that is itself an if-expression, `k = if cs == 1 then 1 else 2`, parsed as
 `1 if cs == 1 else (2 if g is None else g)`: `--param k=2` was silently ignored while cs = 1.
+A `final` parameter keeps its declaration's value: a new value is refused (it was taken).
 """
 import pytest
 
@@ -58,3 +59,57 @@ def test_the_override_or_the_binding_selects_the_rate(model, overrides, x, y1, y
     res = model.simulate(params=overrides, progress=False)
     got = [res[n][-1] for n in ("x", "s1.y", "s2.y", "z")]
     assert got == pytest.approx([x, y1, y2, z], abs=1e-9)
+
+
+FINAL = """block Sub
+  parameter Integer rs = 1;
+  Real y(start = 0, fixed = true);
+equation
+  der(y) = rs;
+end Sub;
+model Finals
+  parameter Real a = 1;
+  final parameter Real b = 2*a;
+  Sub s(final rs = 2);
+  Real x(start = 0, fixed = true);
+equation
+  der(x) = a + b;
+  annotation(experiment(StopTime = 1));
+end Finals;
+"""
+
+
+@pytest.fixture(scope="module")
+def finals(tmp_path_factory):
+    path = tmp_path_factory.mktemp("finals") / "Finals.pshev"
+    path.write_text(FINAL)
+    return path
+
+
+def test_a_final_parameter_follows_its_binding(finals):
+    """b = 2*a follows an override of a: x(1) = a + 2a."""
+    res = api.load(str(finals), model="Finals").simulate(params={"a": 2.0}, progress=False)
+    assert res["x"][-1] == pytest.approx(6.0, abs=1e-9)
+    assert res["s.y"][-1] == pytest.approx(2.0, abs=1e-9)
+
+
+@pytest.mark.parametrize("name, line, col", [("b", 9, 24), ("s.rs", 10, 9)])
+def test_a_final_parameter_refuses_a_new_value_with_its_declaration(finals, name, line, col):
+    """Modelica 7.2.6: a final element is not modified; FMI: a calculatedParameter. A new
+    value is refused with the declaration's place (the `final` prefix or the `final`
+    modifier); its own value is accepted."""
+    from pshev_dsl.diagnostics import PshevError
+
+    model = api.load(str(finals), model="Finals")
+    with pytest.raises(PshevError, match=rf"parameter '{name}' is final \(made final at "
+                                         rf".*Finals.pshev:{line}:{col}\)"):
+        model.simulate(params={name: 5.0}, progress=False)
+    own = {"b": 2.0, "s.rs": 2}[name]
+    assert model.simulate(params={name: own}, progress=False)["x"][-1] == pytest.approx(3.0)
+
+
+def test_the_cli_refuses_a_final_parameter_with_status_2(finals, capsys):
+    from pshev_dsl.cli import main
+
+    assert main(["simulate", str(finals), "--model", "Finals", "--param", "b=5", "--out", str(finals) + ".csv"]) == 2
+    assert "parameter 'b' is final" in capsys.readouterr().err

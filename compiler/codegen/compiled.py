@@ -88,6 +88,8 @@ class CompiledModel:
     native_problem: str = ""  # why there is no native source ('' when there is)
     evaluated_names: tuple = ()  # parameters evaluated when compiled (flatten/zeros.py)
     structural_names: tuple = ()  # parameters the structure depends on: fixed when compiled
+    final_names: tuple = ()  # final parameters: their bindings are not replaceable by a value
+    final_places: tuple = ()  # where each of final_names is made final ("file:line:col")
     delays: tuple = ()  # (helper variable name, constant delay time?) per delay()
     has_homotopy: bool = False  # homotopy() in the generated code (initialization.py)
 

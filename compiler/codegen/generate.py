@@ -561,6 +561,8 @@ class Generator:
             native_source=self.native_source, native_problem=self.native_problem,
             evaluated_names=tuple(self.dae.evaluated),
             structural_names=tuple(self.dae.structural),
+            final_names=tuple(n for n, _ in self.dae.final if n in set(params)),
+            final_places=tuple(w for n, w in self.dae.final if n in set(params)),
             delays=tuple((d.symbol.name, d.constant) for d in dae.delays),
             has_homotopy="_homotopy(" in source)
 

@@ -199,10 +199,23 @@ def _flat_var(ctx: Flattener, node: Node, root: Node, when_targets: set):
         nominal=attrs.get("nominal"), min=attrs.get("min"), max=attrs.get("max"),
         unit=attrs.get("unit") or "", state_select=_state_select(attrs.get("stateSelect"), node),
         binding=binding, structural=node.symbol in ctx.structural or _evaluate(node),
+        final=_final_place(node),
         top_input=(node.prefixes.causality == "input" and node.parent is root and eq is None
                    and binding is None),
         description=node.decl.description if node.decl is not None else "",
         span=_span(node)), eq
+
+
+def _final_place(node) -> str:
+    """Where a variable is made final: its `final` declaration, or the `final` modifier that
+    reaches it ("file:line:col"; "" when it is not final)."""
+    if node.decl is not None and node.decl.prefixes.final:
+        span = _span(node)
+    elif node.mod.final:
+        span = node.mod.span or _span(node)
+    else:
+        return ""
+    return f"{span.file}:{span.line}:{span.col}" if span is not None else "?"
 
 
 STRUCTURAL_ATTRIBUTES = ("stateSelect", "unit", "quantity", "displayUnit")

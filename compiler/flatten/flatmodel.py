@@ -43,6 +43,8 @@ class FlatVar:
     state_select: str = "default"
     binding: object = None  # parameters and constants: sympy expression
     structural: bool = False  # evaluated at flattening; cannot be changed without recompiling
+    final: str = ""  # declared `final` or given a `final` modifier: where ("file:line:col"),
+    #                  its value is then not settable; "" otherwise
     top_input: bool = False  # an input of the top-level model without an equation
     description: str = ""
     span: Optional[Span] = field(default=None, compare=False)

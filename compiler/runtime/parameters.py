@@ -19,6 +19,7 @@ def resolve_parameters(compiled, params: Optional[Mapping[str, float]] = None) -
             raise UsageError(_unknown(name, names))
         if name in compiled.constant_names:
             raise UsageError(f"'{name}' is a constant; only parameters can be changed")
+        _refuse_final(compiled, name, value, index[name])
         _refuse_structural(compiled, name, value, index[name])
         try:
             given[index[name]] = float(value)
@@ -28,6 +29,24 @@ def resolve_parameters(compiled, params: Optional[Mapping[str, float]] = None) -
             raise UsageError(f"parameter '{name}' needs a finite number, not {value!r} "
                              "(Modelica.Constants.inf is 1e60)")
     return [float(v) for v in compiled.parameters(given)]
+
+
+def _refuse_final(compiled, name: str, value, i: int) -> None:
+    """A `final` parameter keeps the value its declaration gives (Modelica 7.2.6: a final
+    element cannot be modified; FMI calls it a calculatedParameter): a new value is an error
+    that names the declaration (its own value is accepted)."""
+    finals = getattr(compiled, "final_names", ())
+    if name not in finals:
+        return
+    try:
+        if float(value) == compiled.parameters()[i]:
+            return
+    except (TypeError, ValueError):
+        return  # not a number: refused by the caller with its own message
+    where = compiled.final_places[finals.index(name)]
+    at = f" (made final at {where})" if where else ""
+    raise UsageError(f"parameter '{name}' is final{at}: its value comes from its declaration "
+                     "and cannot be set; change the parameters its binding uses")
 
 
 def _refuse_structural(compiled, name: str, value, i: int) -> None:
