@@ -162,6 +162,7 @@ class Model:
         params = dict(options.get("params") or {})
         structural = set(self.meta()["structural"]) if params else set()
         structural -= set(self.compiled().constant_names) if structural else set()
+        structural |= self._start_names(params)
         mods = {k: _structural_value(k, v) for k, v in params.items() if k in structural}
         if not mods and not inputs:
             return self, options
@@ -175,6 +176,17 @@ class Model:
         model = Model(self.target, self.model_arg, self.path, {**self.modifiers, **mods}, tabs)
         model._library, model._qualname = self._library, self._qualname
         return model, options
+
+    def _start_names(self, params) -> set:
+        """The `name.start` entries of params that set a variable's start value (a state's,
+        or an iteration variable's guess): applied as the modifier `M(name(start = v))`, so
+        the model is flattened and compiled again for them, as OpenModelica's -override and
+        Dymola's start values do."""
+        if not params:
+            return set()
+        compiled = self.compiled()
+        variables = set(compiled.output_names) - set(compiled.parameter_names)
+        return {k for k in params if k.endswith(".start") and k[:-len(".start")] in variables}
 
     def _span_of_run(self, options: dict):
         e_start, e_stop, _, _ = self.compiled().experiment

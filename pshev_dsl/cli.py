@@ -46,7 +46,8 @@ def _simulate_options(p):
                    "else numba), c or numba (sets PSHEV_BACKEND for the run)")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="override a parameter (repeatable); a structural one (an array "
-                   "size, a condition, Evaluate=true) recompiles the model for its value")
+                   "size, a condition, Evaluate=true) recompiles the model for its value, "
+                   "and so does NAME.start, the start value of a variable (x.start=2)")
     p.add_argument("--input", metavar="FILE.csv",
                    help="drive top-level inputs from a CSV file: a header 'time,u,...', then "
                    "rows; linear between rows, held outside them")

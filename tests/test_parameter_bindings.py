@@ -113,3 +113,52 @@ def test_the_cli_refuses_a_final_parameter_with_status_2(finals, capsys):
 
     assert main(["simulate", str(finals), "--model", "Finals", "--param", "b=5", "--out", str(finals) + ".csv"]) == 2
     assert "parameter 'b' is final" in capsys.readouterr().err
+
+
+STARTS = """model Starts
+  parameter Real a = 2;
+  Real x(start = 1, fixed = true);
+  Real v(start = 0.5);
+  Real y(start = 1);
+equation
+  der(x) = -a*x;
+  der(v) = -v;
+  y^3 + y = x "y from Newton, started at y.start";
+  annotation(experiment(StopTime = 1));
+end Starts;
+"""
+
+
+@pytest.fixture(scope="module")
+def starts(tmp_path_factory):
+    path = tmp_path_factory.mktemp("starts") / "Starts.pshev"
+    path.write_text(STARTS)
+    return path
+
+
+def test_a_start_value_given_as_name_start_is_used(starts):
+    """x.start (fixed) and v.start (a free state's start) as OpenModelica's -override takes
+    them: x = 2.5 exp(-a t), v = 3 exp(-t); y.start (Newton's guess) leaves the root y^3 + y =
+    x unchanged."""
+    import numpy as np
+
+    model = api.load(str(starts))
+    res = model.simulate(params={"x.start": 2.5, "v.start": 3.0, "y.start": 0.1, "a": 1.0},
+                         progress=False)
+    t = res.time
+    np.testing.assert_allclose(res["x"], 2.5 * np.exp(-t), rtol=1e-5)
+    np.testing.assert_allclose(res["v"], 3.0 * np.exp(-t), rtol=1e-5)
+    y = res["y"]
+    np.testing.assert_allclose(y ** 3 + y, res["x"], rtol=1e-9)
+    base = model.simulate(progress=False)
+    np.testing.assert_allclose(base["x"], np.exp(-2 * base.time), rtol=1e-5)
+
+
+def test_a_compiled_model_refuses_a_start_value_with_the_way_to_give_it(starts):
+    from compiler.runtime import simulate
+    from pshev_dsl.diagnostics import PshevError
+
+    compiled = api.load(str(starts)).compiled()
+    with pytest.raises(PshevError, match=r"'x.start' is the start value of x, which the "
+                                         r"compiled model has built in: pshev simulate --param"):
+        simulate(compiled, params={"x.start": 2.0}, progress=False)

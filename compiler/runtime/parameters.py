@@ -16,7 +16,7 @@ def resolve_parameters(compiled, params: Optional[Mapping[str, float]] = None) -
     given = [None] * len(names)
     for name, value in (params or {}).items():
         if name not in index:
-            raise UsageError(_unknown(name, names))
+            raise UsageError(_unknown(name, names, compiled))
         if name in compiled.constant_names:
             raise UsageError(f"'{name}' is a constant; only parameters can be changed")
         _refuse_final(compiled, name, value, index[name])
@@ -76,7 +76,12 @@ def knowns(compiled, params: Optional[Mapping[str, float]] = None) -> list:
     return resolve_parameters(compiled, params) + [float(v) for v in compiled.discrete_starts]
 
 
-def _unknown(name: str, names) -> str:
+def _unknown(name: str, names, compiled=None) -> str:
+    base = name[:-len(".start")] if name.endswith(".start") else None
+    if base is not None and compiled is not None and base in compiled.output_names:
+        return (f"'{name}' is the start value of {base}, which the compiled model has built "
+                "in: pshev simulate --param and the API's Model.simulate compile the model "
+                "again for it")
     close = difflib.get_close_matches(name, names, n=3)
     hint = f" (did you mean {', '.join(repr(c) for c in close)}?)" if close else ""
     return f"the model has no parameter '{name}'{hint}"
