@@ -136,18 +136,35 @@ def _parser():
 
 
 def _grammar_cache():
-    """Where lark keeps the parser tables: $PSHEV_CACHE, else ~/.cache/pshev (as the compiled
-    code); lark checks a hash of the grammar inside, so a changed grammar is rebuilt. lark's
-    cache is a pickle: where the file or its folder belongs to another user or is writable by
-    others, or the folder cannot be made, no cache is used (never lark's shared temporary
-    folder), and the tables are built in memory."""
+    """Where lark keeps the parser tables: beside this module, in its `__pycache__` (they
+    belong to the installed toolchain, as its bytecode does, so an emptied or new model cache
+    does not rebuild them: 1.4-2.4 s here), else $PSHEV_CACHE or ~/.cache/pshev (an
+    installation this user does not own). lark checks a hash of the grammar and of the
+    options (this path among them) inside, so a changed grammar is rebuilt. lark's cache is a
+    pickle: where the file or its folder belongs to another user or is writable by others, or
+    the folder cannot be made, that place is not used (never lark's shared temporary folder);
+    with neither, the tables are built in memory."""
     import os
+
+    root = os.environ.get("PSHEV_CACHE")
+    user = Path(root) if root else Path.home() / ".cache" / "pshev"
+    for folder in (_tables_folder(), user):
+        path = _cache_file(folder)
+        if path:
+            return path
+    return False
+
+
+def _tables_folder() -> Path:
+    return Path(__file__).resolve().parent / "__pycache__"
+
+
+def _cache_file(folder: Path):
+    """The tables' file in `folder` (made if missing), or False where it is not private."""
     import sys
 
     import lark
 
-    root = os.environ.get("PSHEV_CACHE")
-    folder = Path(root) if root else Path.home() / ".cache" / "pshev"
     try:
         folder.mkdir(mode=0o700, parents=True, exist_ok=True)
     except OSError:

@@ -151,10 +151,14 @@ def test_the_grammar_cache_of_a_writable_folder_is_not_loaded(tmp_path, monkeypa
 
     from pshev_dsl import parser
 
+    package = tmp_path / "package"  # an installation of another user's: not private
+    package.mkdir(mode=0o777)
+    os.chmod(package, 0o777)
+    monkeypatch.setattr(parser, "_tables_folder", lambda: package)
     folder = tmp_path / "shared"
     folder.mkdir()
     monkeypatch.setenv("PSHEV_CACHE", str(folder))
-    assert parser._grammar_cache()  # private: used
+    assert parser._grammar_cache().startswith(str(folder))  # private: used
     os.chmod(folder, 0o777)
     assert parser._grammar_cache() is False
     os.chmod(folder, 0o700)
@@ -162,3 +166,15 @@ def test_the_grammar_cache_of_a_writable_folder_is_not_loaded(tmp_path, monkeypa
     open(path, "wb").write(b"not a pickle")
     os.chmod(path, 0o666)
     assert parser._grammar_cache() is False
+
+
+def test_the_grammar_tables_live_with_the_toolchain_not_the_model_cache(tmp_path, monkeypatch):
+    """A private folder beside the parser (its __pycache__) holds the tables, whatever
+    PSHEV_CACHE says, so a new or emptied model cache does not build them again."""
+    from pshev_dsl import parser
+
+    package = tmp_path / "package"
+    monkeypatch.setattr(parser, "_tables_folder", lambda: package)
+    for cache in ("a", "b"):
+        monkeypatch.setenv("PSHEV_CACHE", str(tmp_path / cache))
+        assert parser._grammar_cache().startswith(str(package))
