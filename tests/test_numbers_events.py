@@ -60,6 +60,35 @@ def test_zeno_stops_with_the_time_and_the_relation(method):
     assert t_zeno - 0.05 < at < t_zeno
 
 
+@pytest.mark.parametrize("method", ["DOPRI5", "LSODA"])
+@pytest.mark.parametrize("events", ["c", "python"])
+def test_a_sliding_mode_stops_with_the_relation_at_once(method, events, monkeypatch):
+    """x' = -1 above 0, +1 below: x reaches 0 at t = 1 and the switch flips at every step
+    the integrator takes there. Before, the run went on through 100 000 events of ~1e-12 s
+    (25 s of CPU) and stopped with a list of every relation; now it stops at the twelfth
+    crossing in one direction, at t = 1, naming the relation; x is exact up to there."""
+    monkeypatch.setenv("PSHEV_EVENTS", events)
+    with pytest.raises(SimulationError, match=r"chattering \(a sliding mode\) at time 1: the "
+                                              r"relation x > 0 \(.*numbers.pshev:\d+:\d+\)"):
+        simulate("Sliding", method=method)
+
+
+def test_the_chattering_rule_of_the_c_event_loop_is_the_python_one():
+    """hybrid.c's CHATTER and ZENO_WINDOW are events.py's (the C loop hands the event to
+    Python, which must see the same sliding mode)."""
+    import re
+    from pathlib import Path
+
+    from compiler.runtime import events
+
+    text = (Path(events.__file__).parent / "c" / "hybrid.c").read_text()
+    assert float(re.search(r"#define CHATTER (\S+)", text).group(1)) == events.CHATTER
+    assert int(re.search(r"#define ZENO_WINDOW (\d+)", text).group(1)) == events.ZENO_WINDOW
+    assert events.chattering([1.0 + 1e-12 * i for i in range(events.ZENO_WINDOW + 2)])
+    assert not events.chattering([1.0 + 1e-12 * i for i in range(events.ZENO_WINDOW + 1)])
+    assert not events.chattering([1.0 + 1e-6 * i for i in range(events.ZENO_WINDOW + 2)])
+
+
 def test_a_ball_that_comes_to_rest_is_not_zeno():
     """The same impacts over a run that ends before they accumulate: no error; the bounce
     times are the analytic ones."""

@@ -37,6 +37,11 @@ INTERIOR = (0.25, 0.5, 0.75)
 ZENO_WINDOW = 10
 ZENO_RATIO = 0.97
 ZENO_AGREE = 0.05  # the two limits agree within this fraction of the window's span
+# Chattering (a sliding mode, der(x) = if x > 0 then -1 else 1): ZENO_WINDOW + 1 intervals
+# in a row between crossings of one relation in one direction below CHATTER*max(1, |t|)
+# seconds (the integrator's resolution, far below any switching a model means: 1e-9 s is a
+# GHz). It stopped only at MAX_EVENTS before, after a minute of 1e-12 s events.
+CHATTER = 1e-9
 _OPS = {"<": lambda g: g < 0, "<=": lambda g: g <= 0, ">": lambda g: g > 0,
         ">=": lambda g: g >= 0}
 
@@ -183,8 +188,10 @@ class Events:
             if r <= first + window:
                 self.zeno_check(k, not frozen[k], best)
         if self.state_events + self.time_events > MAX_EVENTS:
+            changed = [self.relation_text(k) for k, r in zip(ks, roots) if r <= first + window]
             raise SimulationError(f"more than {MAX_EVENTS} events by time {best:.10g}; the "
-                                  f"model may chatter (relations: {', '.join(self.c.relation_names)})")
+                                  f"model may chatter: the last event changed "
+                                  f"{'; '.join(changed) or 'no relation'}")
         return best
 
     def relation_text(self, k: int) -> str:
@@ -196,6 +203,13 @@ class Events:
         times = self.crossing_times.setdefault((k, truth), [])
         times.append(t)
         del times[:-ZENO_WINDOW - 2]
+        if chattering(times):
+            raise SimulationError(
+                f"chattering (a sliding mode) at time {t:.10g}: the relation "
+                f"{self.relation_text(k)} became {'true' if truth else 'false'} "
+                f"{len(times)} times in {times[-1] - times[0]:.3g} s; the model needs a rule "
+                "for the motion along the switching surface (hysteresis, a regularised switch "
+                "in noEvent, or the sliding-mode equation itself)")
         limit = zeno_limit(times, self.zeno_interval)
         if limit is not None and limit < self.zeno_stop:
             d = times[-1] - times[-2]
@@ -236,6 +250,15 @@ class Events:
                     ga *= 0.5
                 side = 1
         return b
+
+
+def chattering(times) -> bool:
+    """The last ZENO_WINDOW + 1 intervals between crossings are all below the resolution
+    CHATTER*max(1, |t|) (hybrid.c's zeno_trips holds the same rule)."""
+    if len(times) < ZENO_WINDOW + 2:
+        return False
+    scale = CHATTER * max(1.0, abs(times[-1]))
+    return all(0 <= b - a < scale for a, b in zip(times, times[1:]))
 
 
 def zeno_limit(times, interval: float):

@@ -65,6 +65,7 @@ enum { NREL, NBOUND, NDISC, NPRE, NCAPT, NCLAUSE, NCOND, NCLOCK, NCLOCKSLOTS, AC
 #define ZENO_KEEP (ZENO_WINDOW + 2)
 #define ZENO_RATIO 0.97
 #define ZENO_AGREE 0.05
+#define CHATTER 1e-9 /* events.CHATTER: crossings this close (relative) are a sliding mode */
 #define SIMULTANEOUS 1e-10
 #define EVENTS_PER_CALL 1000 /* then back to Python (its progress bar), which calls again */
 #define MAX_PASSES 8 /* passes of one event iteration step, and steps, before Python takes it */
@@ -277,6 +278,10 @@ static int zeno_trips(const double *kept, int64_t count, double next, double int
         dmin = fmin(dmin, d[i]);
     }
     int64_t nd = m - 1;
+    int fast = 1; /* chattering: every interval below the resolution (events.chattering) */
+    for (int64_t i = 0; i < nd; i++)
+        if (!(d[i] >= 0 && d[i] < CHATTER * fmax(1.0, fabs(next)))) fast = 0;
+    if (fast) return 1;
     if (!(0 < d[nd - 1] && d[nd - 1] < interval) || dmin <= 0) return 0;
     for (int64_t i = 0; i + 1 < nd; i++) {
         q[i] = d[i + 1] / d[i];
