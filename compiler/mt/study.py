@@ -31,7 +31,7 @@ CSV_SIGNALS = (
     "dccs.sup.stage", "dccs.tauMG1_ref", "dccs.tauMG2_ref", "dccs.dist.U1", "dccs.dist.U2",
     "dccs.tcrl.Y1", "dccs.tcrl.Y2", "dccs.tcrl.lo1", "dccs.tcrl.hi1", "dccs.tcrl.lo2",
     "dccs.tcrl.hi2", "dccs.tcrl.j_est", "dccs.adfc.dT1", "dccs.adfc.dT2", "dccs.sum.A1", "dccs.sum.A2",
-    "dccs.dste.T_TI_hat", "dccs.dste.T_S_hat", "dccs.wso.w_B", "dccs.ems.w_ref",
+    "dccs.dste.T_TI_hat", "dccs.dste.T_S_hat", "dccs.kf.T_S_hat", "dccs.wso.w_B", "dccs.ems.w_ref",
     "dccs.ems.T_eng_des", "dccs.est.T_c_hat",
 )
 
