@@ -208,9 +208,11 @@ def fig16_dste(runs, out_dir):
         r = run.result
         i0 = 4.044
         a.plot(r.time, r["plant.tau_TI"] * i0, lw=1.2, label="plant drive-shaft torque")
-        a.plot(r.time, r["dccs.dste.T_S_hat"], lw=0.8, ls="--", label="DSTE estimate")
-        chk = run.extra.get("dste")
-        note = f" (max error {100 * chk.share:.2f} % of max torque)" if chk else ""
+        a.plot(r.time, r["dccs.dste.T_S_hat"], lw=0.8, ls="--", label="DSTE (eq 46)")
+        a.plot(r.time, r["dccs.kf.T_S_hat"], lw=0.8, ls=":", label="driveline Kalman filter")
+        chk, kf = run.extra.get("dste"), run.extra.get("kf")
+        note = (f" (max error: DSTE {100 * chk.share:.1f} %, Kalman filter {100 * kf.share:.1f} %"
+                " of max torque)") if chk and kf else ""
         a.set_title(run.spec.case.title + note, fontsize=8)
         a.set_ylabel("N.m")
         a.legend(fontsize=7, loc="upper left")

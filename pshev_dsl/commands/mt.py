@@ -203,9 +203,12 @@ def _checks(runs) -> dict:
         if r.spec.case.name.startswith("dste"):
             chk = observer_check(res.time, res["dccs.dste.T_S_hat"], 4.044 * res["plant.tau_TI"],
                                  C.T_MT)
-            r.extra["dste"] = chk
+            kf = observer_check(res.time, res["dccs.kf.T_S_hat"], 4.044 * res["plant.tau_TI"],
+                                C.T_MT)
+            r.extra["dste"], r.extra["kf"] = chk, kf
             out[r.spec.label] = {"dste_max_error": chk.max_error, "max_torque": chk.max_torque,
-                                 "share": chk.share}
+                                 "share": chk.share, "kf_max_error": kf.max_error,
+                                 "kf_share": kf.share}
         if r.spec.case.name == "nominal":
             try:
                 window = early_firing_window(res.time, res["dccs.ems.w_ref"], C.SPECTRUM_DELAY,
@@ -286,6 +289,8 @@ def _check_lines(checks):
             lines.append(f"{label}: DSTE max error {c['dste_max_error']:.2f} N.m = "
                          f"{100 * c['share']:.2f} % of the max drive-shaft torque "
                          f"{c['max_torque']:.1f} N.m (paper: under 3 %)")
+            lines.append(f"{label}: drive-shaft Kalman filter max error {c['kf_max_error']:.2f} "
+                         f"N.m = {100 * c['kf_share']:.2f} % (target: under 3 %)")
     return lines
 
 

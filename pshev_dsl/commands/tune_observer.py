@@ -53,6 +53,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     o.add_argument("--write-estimator", metavar="FILE.pshev",
                    help="write the Kalman gains of the DCCS's motor and engine observers (the "
                         "record PSHEV.DCCS.EstimatorGains, from the sensors' stated noise)")
+    o.add_argument("--write-driveline", metavar="FILE.pshev",
+                   help="write the model and Kalman gain of the DCCS's drive-shaft Kalman filter "
+                        "(the record PSHEV.DCCS.DrivelineGains, compiler/tuning/driveline.py)")
     o.add_argument("--plot", metavar="FILE.png", help="plot best and mean fitness (as Fig 15)")
     o.add_argument("--compare-paper", action="store_true",
                    help="also print the side-by-side table with the paper's results")
@@ -67,7 +70,9 @@ def run(args) -> int:
     if args.write:
         _write_record(args.write, report)
     if args.write_estimator:
-        _write_estimator(args.write_estimator)
+        _write_text(args.write_estimator, "estimator")
+    if args.write_driveline:
+        _write_text(args.write_driveline, "driveline")
     if args.plot:
         plot_history(report.result.history, args.plot)
     print(json.dumps(report.as_json(), indent=2) if args.json else report.text())
@@ -332,12 +337,14 @@ def _criterion_name(problem) -> str:
     return "fitness F_GA, eq (60)"
 
 
-def _write_estimator(path: str) -> None:
-    from compiler.tuning.estimator import record_text
+def _write_text(path: str, module: str) -> None:
+    """Write the record of compiler.tuning.<module> (estimator or driveline)."""
+    import importlib
 
+    text = importlib.import_module(f"compiler.tuning.{module}").record_text()
     try:
         with open(path, "w", encoding="utf-8") as f:
-            f.write(record_text())
+            f.write(text)
     except OSError as exc:
         raise UsageError(f"cannot write {path}: {exc.strerror}") from None
 
