@@ -83,13 +83,14 @@ def _numpy_filter(res, start):
     tm = np.array(start)  # the commands before the run (the steady drive's)
     phi_c = (i2 * y[0, 0] - i1 * y[0, 1]) / (i2 - i1)
     phi_r = ((i2 - 1) * y[0, 0] + (1 - i1) * y[0, 1]) / (i2 - i1)
-    x = np.array([phi_c, 0, phi_r, y[0, 2], phi_r - load(y[0, 2]) / S.k_TI, y[0, 2],
-                  -((1 - i1) * start[0] + (1 - i2) * start[1]) - tds[0], 0.0])
+    t0 = i1 * start[0] + i2 * start[1]
+    x = np.array([phi_c, 0, phi_r, y[0, 2], phi_r - t0 / S.k_TI, y[0, 2],
+                  -((1 - i1) * start[0] + (1 - i2) * start[1]) - tds[0], t0 - load(y[0, 2])])
     out = np.empty(len(y))
     out[0] = S.torque_row() @ x
     for j in range(1, len(y)):
         cmd = np.array([v1[j - 1], v2[j - 1]])
-        u = np.r_[cmd + (tm - cmd) * c1, tds[j - 1], load(x[5])]
+        u = np.r_[cmd + (tm - cmd) * c1, (tds[j - 1] + tds[j]) / 2, load(x[5])]
         tm = cmd + (tm - cmd) * ex
         xp = phi @ x + gam @ u
         x = xp + k @ (y[j] - h @ xp)
@@ -104,9 +105,9 @@ def test_block_is_the_numpy_filter(fig16_runs, case):
     assert np.max(np.abs(res["dccs.kf.T_S_hat"] - ref)) < 1e-6 * np.max(np.abs(ref))
 
 
-# Measured (docs/mt.md section 0): 17.7 % and 5.5 %; the paper's DSTE (eq 46) 54 % and 13 %.
+# Measured (docs/mt.md section 0): 12.5 % and 3.5 %; the paper's DSTE (eq 46) 54 % and 13 %.
 # The issue's 3 % is not met (the bound is the resolvers' noise, docs/mt.md).
-SHARE = {"dste_a": 0.19, "dste_b": 0.06}
+SHARE = {"dste_a": 0.14, "dste_b": 0.04}
 
 
 @pytest.mark.parametrize("case", ["dste_a", "dste_b"])

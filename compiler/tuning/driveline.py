@@ -9,8 +9,10 @@ the TI shaft T_TI = k_TI*(phi_R - phi_L) + C_TI*(w_R - w_L), and the vehicle at 
     I_L*a_L = T_TI - T_Lnom - T_d,
 with T_dC (the B1 brake torque and the error of the TDS-torque estimate) and T_d (the load the
 nominal road load T_Lnom misses: slope, mass) as random walks. Inputs u = (T1, T2, T_tds,
-T_Lnom): the motors' torques from the commands through the current-loop model, the TDS torque
-from DamperTorque, the nominal road load at the estimated speed; held over the sample.
+T_Lnom): the motors' torques from the commands through the current-loop model (the sample's
+mean), the TDS torque (the mean of DamperTorque's estimates at the sample's two ends), the
+nominal road load at the estimated speed; each taken as constant over the sample. The filter
+starts from the steady drive before the run (DriveShaftKF).
 Measurements: the two motor resolver angles, phi_k = (1 - i_k)*phi_C + i_k*phi_R, and the wheel
 speed over CAN times i0 (w_L).
 
