@@ -122,3 +122,12 @@ def test_estimate_follows_the_plant_drive_shaft_torque(fig16_runs, case):
     assert kf.max_error < 0.5 * paper.max_error
     sel = res.time >= 3.5
     assert abs(np.mean(res["dccs.kf.T_S_hat"][sel] - truth[sel])) < 0.01 * kf.max_torque
+
+
+@pytest.mark.slow  # the GA of tune-observer runs first (about 26 s)
+def test_tune_observer_writes_the_driveline_record(tmp_path):
+    from pshev_dsl.cli import main
+
+    out = tmp_path / "DrivelineGains.pshev"
+    assert main(["tune-observer", "--quiet", "--write-driveline", str(out)]) == 0
+    assert out.read_text() == DL.record_text()
