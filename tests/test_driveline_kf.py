@@ -131,3 +131,16 @@ def test_tune_observer_writes_the_driveline_record(tmp_path):
     out = tmp_path / "DrivelineGains.pshev"
     assert main(["tune-observer", "--quiet", "--write-driveline", str(out)]) == 0
     assert out.read_text() == DL.record_text()
+
+
+@pytest.mark.xfail(strict=True, raises=AssertionError,
+                   reason="issue 11's 3 % is not met: 12.5 % and 3.5 %; the floor is the resolvers' "
+                          "noise through k_TI, the peaks are the B1 break-away and the first "
+                          "firings (docs/mt.md, section 0)")
+@pytest.mark.parametrize("case", ["dste_a", "dste_b"])
+def test_estimate_within_the_issues_3_percent(fig16_runs, case):
+    from compiler.mt.metrics import observer_check
+
+    res, _ = fig16_runs[case]
+    chk = observer_check(res.time, res["dccs.kf.T_S_hat"], S.i0 * res["plant.tau_TI"], 3.5)
+    assert chk.share < 0.03
