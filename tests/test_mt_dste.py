@@ -18,8 +18,8 @@ def compiled():
 
 
 @pytest.mark.xfail(strict=True, raises=AssertionError, reason="with the realistic sensors the DSTE's input T_Rg_hat carries "
-                   "the noise and lag of the motors' reaction-torque estimates: 49 % and 12 % "
-                   "errors with the noise-aware gain (docs/mt.md, section 0)")
+                   "the noise and lag of the motors' reaction-torque estimates: 54 % and 13 % "
+                   "errors with the noise-aware gain; the driveline Kalman filter, 12.5 % and 3.5 % (tests/test_driveline_kf.py; docs/mt.md, section 0)")
 @pytest.mark.parametrize("case", C.dste_cases(), ids=lambda c: c.name)
 def test_dste_estimate_within_3_percent_of_the_maximum_drive_shaft_torque(compiled, case):
     run = study.run_one(compiled, study.RunSpec(case, 3, 7.0))
