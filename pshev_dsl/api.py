@@ -55,6 +55,14 @@ class Model:
         return self._library
 
     @property
+    def roots(self) -> list:
+        """The library path's folders, without parsing anything (the cache checks them)."""
+        if self._library is not None:
+            return self._library.paths
+        from pshev_dsl.libpath import default_paths
+        return [Path(p) for p in (default_paths() if self.path is None else self.path)]
+
+    @property
     def qualname(self) -> str:
         if self._qualname is None:
             self._qualname = self._resolve()
@@ -111,7 +119,7 @@ class Model:
         if "compiled" in self._stages:
             return self._stages["compiled"]
         key = self._source_key() if use_cache else None
-        roots = self.library.paths
+        roots = self.roots
         hit, self._meta = _load_by_source(key, roots) if key else (None, None)
         if hit is None:
             from compiler.codegen import compile_causal

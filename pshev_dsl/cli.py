@@ -6,9 +6,7 @@ and ends with exit status 2; nothing a user can do wrong ends in a Python traceb
 from __future__ import annotations
 
 import argparse
-import importlib
 import os
-import pkgutil
 import sys
 import time
 
@@ -92,7 +90,12 @@ EXIT_CODES = """exit status:
   130  interrupted (Ctrl-C)"""
 
 
-def build_parser() -> argparse.ArgumentParser:
+BUILTIN = ("check", "flatten", "simulate")
+
+
+def build_parser(plugins: bool = True) -> argparse.ArgumentParser:
+    """The whole command line; without `plugins`, only the built-in commands (a run of one of
+    them need not import the modules of pshev_dsl/commands)."""
     from pshev_dsl import __version__
     parser = _Parser(prog="pshev", description="Compile and simulate .pshev models.",
                      epilog=EXIT_CODES, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -111,7 +114,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("simulate", help="simulate a model and write the result")
     _add_target(p)
     _simulate_options(p)
-    for mod in _plugin_modules():
+    for mod in _plugin_modules() if plugins else ():
         p = sub.add_parser(mod.NAME, help=mod.HELP)
         mod.add_arguments(p)
         p.set_defaults(plugin=mod)
@@ -119,6 +122,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _plugin_modules() -> list:
+    import importlib
+    import pkgutil
+
     import pshev_dsl.commands as pkg
     mods = []
     for info in pkgutil.iter_modules(pkg.__path__):
@@ -129,7 +135,8 @@ def _plugin_modules() -> list:
 
 
 def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
+    words = sys.argv[1:] if argv is None else list(argv)
+    args = build_parser(plugins=not words or words[0] not in BUILTIN).parse_args(words)
     from compiler.runtime.progress import show_phases
     show_phases(_phase_mode(args))
     try:

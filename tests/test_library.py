@@ -6,6 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from pshev_dsl import libpath
 from pshev_dsl import library as library_module
 from pshev_dsl.diagnostics import NameLookupError, ParseError
 from pshev_dsl.library import Library, bundled_models, default_paths
@@ -99,7 +100,7 @@ def test_pshev_path_is_searched_before_the_bundled_models(tmp_path, lib_root, mo
     bundled = tmp_path / "bundled"
     write(bundled, "Solo.pshev", "model Solo\n  Real fromBundled;\nend Solo;\n")
     write(bundled, "OnlyBundled.pshev", "model OnlyBundled\nend OnlyBundled;\n")
-    monkeypatch.setattr(library_module, "bundled_models", lambda: bundled)
+    monkeypatch.setattr(libpath, "bundled_models", lambda: bundled)
     monkeypatch.setenv("PSHEV_PATH", f"{first}:{second}")
     assert default_paths() == [first, second, bundled]
     lib = Library()

@@ -31,12 +31,26 @@ def source_digest(*folders: Path) -> str:
     more than the cache hit it guards)."""
     h = hashlib.sha256()
     for folder in folders:
-        for f in sorted(folder.rglob("*")):
-            if f.suffix in (".py", ".lark") and "__pycache__" not in f.parts:
-                st = f.stat()
-                h.update(f"{f.relative_to(folder.parent).as_posix()}:{st.st_size}:"
-                         f"{st.st_mtime_ns};".encode())
+        base = os.path.dirname(os.fspath(folder))
+        for line in sorted(_source_stats(os.fspath(folder), base)):
+            h.update(line.encode())
     return h.hexdigest()[:16]
+
+
+def _source_stats(folder: str, base: str):
+    """'relative/path.py:size:mtime_ns;' of each .py and .lark file under `folder` (os.scandir:
+    a warm run pays this on every start)."""
+    stack = [folder]
+    while stack:
+        with os.scandir(stack.pop()) as entries:
+            for e in entries:
+                if e.is_dir(follow_symlinks=False):
+                    if e.name != "__pycache__":
+                        stack.append(e.path)
+                elif e.name.endswith((".py", ".lark")):
+                    st = e.stat()
+                    rel = os.path.relpath(e.path, base).replace(os.sep, "/")
+                    yield f"{rel}:{st.st_size}:{st.st_mtime_ns};"
 
 
 # The generated code depends on the code generator itself: its source is part of the version.
