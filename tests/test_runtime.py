@@ -2,6 +2,7 @@
 results and CSV, methods, errors."""
 from __future__ import annotations
 
+import io
 import math
 
 import numpy as np
@@ -14,6 +15,7 @@ from pshev_dsl.diagnostics import InitializationError, SimulationError, UsageErr
 from compiler.codegen import compile_causal
 from compiler.runtime import simulate
 from compiler.runtime import progress as progress_mod
+from compiler.runtime.result import Result
 from compiler.runtime.simulation import output_times
 from compiler.structure.causal import Assign
 
@@ -328,6 +330,37 @@ def test_csv_header_quotes_names_and_patterns_select(tmp_path):
     assert last[0] == 1.0 and last[1] == r["x"][-1]  # repr round-trips exactly
     with pytest.raises(UsageError, match="no variable matches 'y\\*'"):
         r.to_csv(path, patterns=["y*"])
+
+
+@pytest.mark.parametrize("formatter", ["orjson", "repr"])
+def test_csv_numbers_round_trip_exactly_in_chunks(tmp_path, monkeypatch, formatter):
+    """Every value, over 600 decades, subnormals, -0.0 and (through repr) NaN and inf, reads
+    back as the same double; rows split across chunks stay whole; aliases share columns."""
+    from compiler.runtime import result as result_module
+    if formatter == "repr":
+        monkeypatch.setattr(result_module, "_orjson", None)
+    else:
+        pytest.importorskip("orjson")
+    monkeypatch.setattr(result_module, "CSV_CHUNK", 7)  # 2 rows of 3 values at a time
+    rng = np.random.default_rng(5)
+    n = 301
+    time = np.sort(rng.uniform(0.0, 10.0, n))
+    values = rng.standard_normal((n, 2)) * 10.0 ** rng.uniform(-300, 300, (n, 2))
+    values[:3, 0] = [5e-324, -0.0, 1e-5]
+    res = Result(time, ["a", "b", "c"], values, columns=[0, 1, 0])
+    path = tmp_path / "r.csv"
+    res.to_csv(path)
+    lines = path.read_text().splitlines()
+    assert lines[0] == '"time","a","b","c"' and len(lines) == n + 1
+    back = np.array([[float(v) for v in line.split(",")] for line in lines[1:]])
+    assert np.array_equal(back, np.column_stack([time, values, values[:, 0]]))
+    assert str(back[1, 1]) == "-0.0"
+    values[5, 1], values[6, 0] = np.nan, -np.inf  # orjson cannot write these: repr does
+    buf = io.StringIO()
+    Result(time, ["a", "b"], values).to_csv(buf)
+    rows = buf.getvalue().splitlines()
+    assert rows[6].split(",")[2] == "nan" and rows[7].split(",")[1] == "-inf"
+    assert float(rows[8].split(",")[1]) == values[7, 0]
 
 
 def test_result_access_and_stats():

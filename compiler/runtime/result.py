@@ -181,13 +181,12 @@ class Result:
         an open text file."""
         names = self.select(patterns)
         cols = [self._index[n] for n in names]
-        data = np.column_stack([self.time, self.values[:, cols]]) if cols else self.time[:, None]
         header = ",".join('"' + n.replace('"', '""') + '"' for n in ("time", *names))
         if hasattr(path, "write"):  # an open text file (the CLI's stdout)
-            _write_rows(path, header, data)
+            _write_rows(path, header, self.time, self.values, cols, text=True)
             return
-        with open(path, "w", encoding="utf-8", newline="") as f:
-            _write_rows(f, header, data)
+        with open(path, "wb") as f:
+            _write_rows(f, header, self.time, self.values, cols, text=False)
 
 
 HTML_ROWS = 200  # variables shown by _repr_html_
@@ -200,7 +199,34 @@ def _summary(v) -> tuple:
     return tuple(f"{x:.6g}" for x in (v[0], v[-1], np.min(v), np.max(v)))
 
 
-def _write_rows(f, header: str, data) -> None:
-    f.write(header + "\n")
-    for row in data.tolist():
-        f.write(",".join(map(repr, row)) + "\n")
+CSV_CHUNK = 1 << 20  # values formatted at a time: bounds the memory of writing a large result
+
+
+def _write_rows(f, header: str, time, values, cols: list, text: bool) -> None:
+    """The header, then one line per output point: each number as its shortest round-trip
+    text (orjson's, else Python's repr: the same values, an exponent written 1e-5 or 1e-05),
+    in chunks of rows."""
+    width = 1 + len(cols)
+    step = max(1, CSV_CHUNK // width)
+    f.write(header + "\n" if text else (header + "\n").encode("utf-8"))
+    for i in range(0, len(time), step):
+        rows = slice(i, i + step)
+        block = (np.column_stack([time[rows], values[rows][:, cols]]) if cols
+                 else time[rows, None])
+        out = _rows_text(block)
+        f.write(out.decode("ascii") if text else out)
+
+
+def _rows_text(block) -> bytes:
+    """Lines "x,y,...\n" of a 2-D float array."""
+    if _orjson is not None and np.isfinite(block).all():  # orjson writes NaN/inf as null
+        body = _orjson.dumps(np.ascontiguousarray(block, dtype=np.float64),
+                             option=_orjson.OPT_SERIALIZE_NUMPY)
+        return body[2:-2].replace(b"],[", b"\n") + b"\n"
+    return "".join(",".join(map(repr, row)) + "\n" for row in block.tolist()).encode("ascii")
+
+
+try:  # a fast shortest round-trip float formatter (Ryu, in Rust): 10x Python's repr
+    import orjson as _orjson
+except ImportError:  # pragma: no cover -- a dependency; without it repr writes the same values
+    _orjson = None
