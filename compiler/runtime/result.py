@@ -199,7 +199,7 @@ def _summary(v) -> tuple:
     return tuple(f"{x:.6g}" for x in (v[0], v[-1], np.min(v), np.max(v)))
 
 
-CSV_CHUNK = 1 << 20  # values formatted at a time: bounds the memory of writing a large result
+CSV_CHUNK = 1 << 16  # values formatted at a time: bounds the memory of writing a large result
 
 
 def _write_rows(f, header: str, time, values, cols: list, text: bool) -> None:
