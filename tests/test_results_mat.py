@@ -71,6 +71,21 @@ def test_mat_layout_is_the_one_openmodelica_reads(written):
     assert aclass == "A1 bt. ir1 na  Tj  re  ac  nt  so   r   y   "
 
 
+def test_mat_bytes_are_what_scipy_savemat_writes(written, tmp_path):
+    """Our numpy v4 writer against scipy.io: the matrices scipy reads back from our file,
+    written again by scipy.io.savemat, give the same bytes."""
+    import io
+
+    import scipy.io
+    back = scipy.io.loadmat(str(written[0]), chars_as_strings=False)
+    matrices = {k: v for k, v in back.items() if not k.startswith("__")}
+    assert list(matrices) == ["Aclass", "name", "description", "dataInfo", "data_1", "data_2"]
+    assert matrices["data_2"].dtype == np.float64 and matrices["dataInfo"].dtype == np.int32
+    buf = io.BytesIO()
+    scipy.io.savemat(buf, matrices, format="4")
+    assert buf.getvalue() == written[0].read_bytes()
+
+
 def test_bracketed_names_match_literally(tmp_path):
     out = tmp_path / "w.csv"
     assert main(["simulate", CHAIN, "--stop", "0.1", "--quiet", "--out", str(out),

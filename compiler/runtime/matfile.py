@@ -1,4 +1,4 @@
-"""Result files in the Dymola/OpenModelica layout (MATLAB v4, 'binTrans'), written by scipy.io.
+"""Result files in the Dymola/OpenModelica layout (MATLAB v4, 'binTrans').
 
 The six matrices, in the order OpenModelica's reader requires them:
 
@@ -14,7 +14,10 @@ The six matrices, in the order OpenModelica's reader requires them:
                  trajectory; aliases of one variable share their row
 
 References: the Dymola user manual (section "Result file format"), OpenModelica's
-read_matlab4.c, DyMat (the Python reader the tests use).
+read_matlab4.c, DyMat (the Python reader the tests use). The v4 container is five int32 and a
+name per matrix, then its column-major data: written here with numpy, byte for byte what
+scipy.io.savemat(format="4") writes (tests/test_results_mat.py), without the 0.3 s import of
+scipy.io in a run that writes a .mat.
 """
 from __future__ import annotations
 
@@ -28,8 +31,6 @@ ACLASS = ("Atrajectory", "1.1", "", "binTrans")
 
 def write(result, path, patterns=None, descriptions=None) -> None:
     """Write `result` (its selected trajectories and parameters) to the .mat file `path`."""
-    import scipy.io
-
     traj, params = _selection(result, patterns)
     info = _data_info(result, traj, params)
     names = ["time", *traj, *params]
@@ -39,11 +40,27 @@ def write(result, path, patterns=None, descriptions=None) -> None:
     data_1 = np.array([span] + [(result.parameters[p],) * 2 for p in params], dtype=float)
     columns = [result._index[n] for n in traj]
     kept = sorted(set(columns), key=columns.index)
-    data_2 = np.vstack([t[None, :], result.values[:, kept].T]) if kept else t[None, :]
+    # data_2 is n_traj x n_points; its column-major bytes are the points' rows, time first
+    points = np.column_stack([t, result.values[:, kept]]) if kept else t[:, None]
     matrices = {"Aclass": _text_rows(ACLASS), "name": _text_columns(names),
-                "description": _text_columns(text), "dataInfo": info,
-                "data_1": data_1, "data_2": np.asarray(data_2, dtype=float)}
-    scipy.io.savemat(path, matrices, format="4")
+                "description": _text_columns(text), "dataInfo": info, "data_1": data_1}
+    with open(path, "wb") as f:
+        for name, arr in matrices.items():
+            _write_matrix(f, name, arr.shape, arr.dtype, arr.tobytes(order="F"))
+        points = np.ascontiguousarray(points, dtype="<f8")
+        _write_matrix(f, "data_2", points.shape[::-1], points.dtype, points.tobytes())
+
+
+MAT4_TYPES = {"f8": 0, "i4": 2, "u1": 5, "S1": 5}  # MATLAB v4 precision codes (P)
+
+
+def _write_matrix(f, name: str, shape, dtype, data: bytes) -> None:
+    """One v4 matrix: (MOPT, rows, columns, imagf, name length), the name, the data; little
+    endian (M = 0), a char matrix (T = 1) for text."""
+    mopt = 10 * MAT4_TYPES[dtype.str[1:]] + (1 if dtype.kind == "S" else 0)
+    f.write(np.array([mopt, shape[0], shape[1], 0, len(name) + 1], dtype="<i4").tobytes())
+    f.write(name.encode("latin-1") + b"\0")
+    f.write(data)
 
 
 def _selection(result, patterns):
