@@ -12,6 +12,11 @@
 3. What numba costs before it runs anything: `import numba` in a fresh process, and the
    "native load" phase (numba: import and load the cached machine code; C: load the library).
 Numbers depend on the machine's load: compare the ratios, not the seconds.
+
+The children run with their bytecode cached (PYTHONPYCACHEPREFIX in the temporary folder,
+PYTHONDONTWRITEBYTECODE dropped), as an installed package runs: where the environment forbids
+.pyc files (this machine sets PYTHONDONTWRITEBYTECODE=1), every process would compile pshev's
+~40 modules from source, ~0.09 s of each run. `--no-bytecode` keeps the environment as it is.
 """
 from __future__ import annotations
 
@@ -145,9 +150,14 @@ def main() -> None:
     ap.add_argument("--variants", nargs="+", default=["c", "c-py", "numba"],
                     choices=list(VARIANTS), help="c: the C back end; c-py: the same with "
                     "PSHEV_EVENTS=python (events in hybrid.py); numba")
+    ap.add_argument("--no-bytecode", action="store_true",
+                    help="keep PYTHONDONTWRITEBYTECODE as the environment has it")
     args = ap.parse_args()
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     with tempfile.TemporaryDirectory(prefix="pshev-bench-c-") as tmp:
+        if not args.no_bytecode:
+            env.pop("PYTHONDONTWRITEBYTECODE", None)
+            env["PYTHONPYCACHEPREFIX"] = str(Path(tmp) / "pyc")
         env.setdefault("PSHEV_CACHE", str(Path(tmp) / "cache"))
         warm(args.models, args.runs, env, tmp, tuple(args.variants))
         if not args.no_cold:

@@ -255,6 +255,26 @@ def test_an_untrusted_c_folder_is_not_loaded(monkeypatch, tmp_path):
     np.testing.assert_allclose(res["x"], np.exp(-2 * res.time), rtol=1e-7)
 
 
+def test_a_writable_library_in_a_trusted_c_folder_is_not_loaded(monkeypatch, tmp_path):
+    """<cache>/c is private, but one built library in it became writable by others: the
+    next process builds in a private folder, with a note naming that file."""
+    from compiler.codegen import cache
+
+    monkeypatch.setenv("PSHEV_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setattr(cbackend, "_LOADED", {})
+    load(NATIVE, "Decay").simulate(progress=False, tolerance=1e-8)
+    folder = tmp_path / "cache" / "c"
+    lib = next(folder.glob("pshev_*.so"))
+    os.chmod(lib, 0o666)
+    cache.take_notes()
+    monkeypatch.setattr(cbackend, "_LOADED", {})
+    res = load(NATIVE, "Decay").simulate(progress=False, tolerance=1e-8)
+    notes = res.stats.notes + cache.take_notes()
+    assert any("C code is not loaded from the cache" in n and lib.name in n
+               for n in notes), notes
+    np.testing.assert_allclose(res["x"], np.exp(-2 * res.time), rtol=1e-7)
+
+
 @pytest.mark.slow
 def test_without_cc_on_path_ziglang_builds_the_same_numbers(monkeypatch, tmp_path):
     """No cc/gcc/clang on PATH, the ziglang package installed: `zig cc` builds the library

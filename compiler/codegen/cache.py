@@ -108,6 +108,25 @@ def untrusted(path: Path) -> str:
     return ""
 
 
+def untrusted_files(folder: Path) -> str:
+    """`untrusted` for every entry of a folder already found trusted ('' if all may be
+    loaded): one scandir and a stat each, so a cache of many libraries costs little."""
+    if not hasattr(os, "getuid"):
+        return ""
+    uid = os.getuid()
+    with os.scandir(folder) as entries:
+        for e in entries:
+            try:
+                st = e.stat()
+            except OSError:
+                continue
+            if st.st_uid != uid:
+                return f"{e.path} belongs to another user"
+            if st.st_mode & 0o022:
+                return f"{e.path} is writable by group or others (chmod go-w it)"
+    return ""
+
+
 def make_dir(folder: Path) -> None:
     """Create a cache folder (and its parents) private to the user."""
     folder.mkdir(mode=0o700, parents=True, exist_ok=True)

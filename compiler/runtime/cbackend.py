@@ -26,9 +26,7 @@ import hashlib
 import os
 import shlex
 import shutil
-import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -247,16 +245,17 @@ def _model_text(compiled) -> str:
 
 def _folder() -> Path:
     """`<cache>/c`, or a private temporary folder (with a note) when it is not trusted."""
-    from compiler.codegen.cache import cache_dir, make_dir, note, untrusted
+    from compiler.codegen.cache import cache_dir, make_dir, note, untrusted, untrusted_files
 
     folder = cache_dir() / "c"
     make_dir(folder)
-    bad = untrusted(folder) or next((untrusted(f) for f in folder.iterdir()
-                                     if untrusted(f)), "")
+    bad = untrusted(folder) or untrusted_files(folder)
     if not bad:
         return folder
     if not _PRIVATE:
         import atexit
+
+        import tempfile
 
         _PRIVATE.append(Path(tempfile.mkdtemp(prefix="pshev-c-")))
         atexit.register(shutil.rmtree, _PRIVATE[0], True)
@@ -269,6 +268,9 @@ _PRIVATE: list = []
 
 def _compile(argv, flags, text: bytes, suffix, folder: Path, target: Path, extra=()) -> None:
     """Compile `text` to `target` (written atomically); the source is kept beside it."""
+    import subprocess  # here, not at the top: a warm run builds nothing
+    import tempfile
+
     fd, src = tempfile.mkstemp(dir=folder, prefix="build-", suffix=suffix)
     with os.fdopen(fd, "wb") as f:
         f.write(text)
