@@ -134,7 +134,19 @@ def _plugin_modules() -> list:
     return mods
 
 
+BLAS_THREADS = ("OPENBLAS_NUM_THREADS", "GOTO_NUM_THREADS", "OMP_NUM_THREADS")
+
+
+def one_blas_thread() -> None:
+    """numpy's OpenBLAS on one thread unless the user chose (OpenBLAS reads these variables
+    when numpy is imported): pshev's matrices are small (Newton steps of initialization),
+    and the extra threads cost a command ~25 ms of CPU to start and spin after each call."""
+    if not any(os.environ.get(v) for v in BLAS_THREADS):
+        os.environ["OPENBLAS_NUM_THREADS"] = "1"
+
+
 def main(argv=None) -> int:
+    one_blas_thread()
     words = sys.argv[1:] if argv is None else list(argv)
     args = build_parser(plugins=not words or words[0] not in BUILTIN).parse_args(words)
     from compiler.runtime.progress import show_phases

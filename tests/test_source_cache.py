@@ -109,3 +109,25 @@ def test_a_warm_process_imports_no_parser_or_symbolic_code(files, tmp_path):
     rows = out.read_text().splitlines()
     assert [float(v) for v in rows[-1].split(",")[:2]] == [1.0, pytest.approx(np.exp(-2),
                                                                               rel=1e-5)]
+
+
+THREADS = ("import os, sys; from pshev_dsl.cli import one_blas_thread; one_blas_thread(); "
+           "import numpy; print(os.environ.get('OPENBLAS_NUM_THREADS'), "
+           "len(os.listdir('/proc/self/task')))")
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc/self/task"), reason="needs Linux /proc")
+@pytest.mark.parametrize("given", [None, "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS"])
+def test_the_command_runs_openblas_on_one_thread_unless_told(given):
+    env = {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_NUM_THREADS",
+                                                           "GOTO_NUM_THREADS",
+                                                           "OMP_NUM_THREADS")}
+    env["PYTHONPATH"] = str(ROOT)
+    if given:
+        env[given] = "2"
+    out = subprocess.run([sys.executable, "-c", THREADS], env=env, check=True,
+                         capture_output=True, text=True).stdout.split()
+    if given is None:
+        assert out == ["1", "1"]  # the variable set, and numpy started no BLAS thread
+    else:
+        assert out[0] == ("2" if given == "OPENBLAS_NUM_THREADS" else "None")
