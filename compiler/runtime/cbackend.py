@@ -168,9 +168,12 @@ def _external_links(native_source: str) -> list:
     """The -I/-L/-l flags of the model's external functions, then their libraries' time
     stamps (part of the key only); a library that is missing is a BuildError."""
     from compiler.codegen.emit_c import external_specs
-    from compiler.runtime import external
 
     specs = external_specs(native_source)
+    if not specs:
+        return [""]  # as below, without importing runtime/external.py
+    from compiler.runtime import external
+
     for spec in specs:
         why = external.problem(spec)
         if why:
