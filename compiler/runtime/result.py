@@ -204,7 +204,7 @@ CSV_CHUNK = 1 << 16  # values formatted at a time: bounds the memory of writing 
 
 def _write_rows(f, header: str, time, values, cols: list, text: bool) -> None:
     """The header, then one line per output point: each number as its shortest round-trip
-    text (orjson's, else Python's repr: the same values, an exponent written 1e-5 or 1e-05),
+    digits (orjson's, else Python's repr: the same values, `0.000099` or `9.9e-05`),
     in chunks of rows."""
     width = 1 + len(cols)
     step = max(1, CSV_CHUNK // width)
