@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from lever_corpus import LEVERS, reference as lever_reference
 from pshev_dsl import api
 
 CORPUS = Path(__file__).resolve().parent / "corpus"
@@ -27,6 +28,7 @@ class Case:
     rumoca: str = ""  # why rumoca cannot run it ('' when it can)
     events: tuple = ()  # times of discontinuities: points within 1e-6 of them are skipped
     slow: bool = False
+    rumoca_tol: float = 1e-11  # rumoca's rtol and atol
 
 
 def _homotopy_root():
@@ -227,11 +229,31 @@ CASES = {
                                                                 + ZETA / WD * sin(WD * t))}),
 }
 
+# The lever drivetrains of Levers.mo (one package, its models the cases): index 3, start values
+# on some speeds and no fixed; against the reduced lever ODE (tests/lever_corpus.py). The
+# output grid avoids the PI's ticks, where the held output jumps.
+RUMOCA_STARTS = ("rumoca 0.10 starts {} at its default start 0 (its selected state) and "
+                 "discards the given start of {}; with a start on every lever node it agrees "
+                 "(the other lever models)")
+LEVER_CASES = {
+    "PlanetaryStartsOnTwo": dict(rumoca=RUMOCA_STARTS.format("sun.w", "carrier.w")),
+    # rumoca 0.10 stops at rtol 1e-11 ("accepted-interval left endpoint sampler state 1 is
+    # 7.864370460791128, but the checked point carries 7.864370460939324")
+    "PlanetarySampledPI": dict(interval=0.005, events=tuple(np.arange(0, 101) * 0.01),
+                               rumoca_tol=1e-10),
+    "RavigneauxBrakePI": dict(interval=0.005, events=tuple(np.arange(0, 51) * 0.02)),
+}
+for _name, _lever in LEVERS.items():
+    _vars = [f"{n}.w" for n in _lever.nodes if n != "housing"] + \
+        [f"{n}.phi" for n in _lever.nodes if n != "housing"] + (["pi.y"] if _lever.pi else [])
+    CASES[f"Levers.{_name}"] = Case(_lever.stop, {v: lever_reference(_name, v) for v in _vars},
+                                    tol=1e-6, **LEVER_CASES.get(_name, {}))
+
 
 @functools.lru_cache(maxsize=None)
 def _run(name: str):
     case = CASES[name]
-    m = api.load(str(CORPUS / f"{name}.mo"), model=name)
+    m = api.load(str(CORPUS / f"{name.split('.')[0]}.mo"), model=name)
     return m.simulate(stop=case.stop, interval=case.interval, tolerance=1e-10,
                       progress=False)
 
@@ -253,7 +275,11 @@ def _params():
 
 def test_the_corpus_is_complete():
     files = sorted(p.stem for p in CORPUS.glob("*.mo"))
-    assert files == sorted(CASES) and len(files) >= 40
+    assert files == sorted({n.split(".")[0] for n in CASES}) and len(files) >= 40
+    levers = [n for n in CASES if n.startswith("Levers.")]
+    text = (CORPUS / "Levers.mo").read_text()
+    assert len(levers) >= 8 and "fixed =" not in text and all(
+        f"model {n.split('.')[1]} " in text for n in levers)
 
 
 @pytest.mark.parametrize("name", _params())
@@ -272,8 +298,10 @@ def run_rumoca(name: str, case: Case, times):
     rm = pytest.importorskip("rumoca", reason="rumoca is not installed (pip install rumoca)")
     if case.rumoca:
         pytest.skip(case.rumoca)
-    r = rm.Session().loads((CORPUS / f"{name}.mo").read_text(), model=name).simulate(
-        t=(0.0, case.stop), dt=case.interval, config=rm.SimConfig(rtol=1e-11, atol=1e-11))
+    r = rm.Session().loads((CORPUS / f"{name.split('.')[0]}.mo").read_text(),
+                           model=name).simulate(
+        t=(0.0, case.stop), dt=case.interval,
+        config=rm.SimConfig(rtol=case.rumoca_tol, atol=case.rumoca_tol))
     return {n: (np.asarray(r.time), np.asarray(r[n])) for n in r.names}
 
 
