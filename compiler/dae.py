@@ -81,6 +81,7 @@ class DaeVar:
     binding: object = None  # parameters: sympy expression or number
     description: str = ""
     span: Optional[Span] = field(default=None, compare=False)
+    free: bool = False  # declared with `fixed = false` (its start is a guess)
 
 
 @dataclass(frozen=True)
@@ -228,7 +229,7 @@ def _dae_var(v) -> DaeVar:
     fixed = v.fixed if v.fixed is not None else kind in ("parameter", "constant")
     return DaeVar(v.name, v.symbol, kind, v.type, _number(v.start), fixed, _number(v.nominal),
                   v.state_select, v.unit, _number(v.min), _number(v.max), v.binding,
-                  v.description, v.span)
+                  v.description, v.span, free=v.fixed is False)
 
 
 def _number(x):

@@ -111,6 +111,7 @@ W1 = lambda t: e(-0.2 * t / 1.75)
 ZETA = 0.1
 WD = math.sqrt(4 - ZETA ** 2)
 T1 = math.sqrt(2 / 9.81)
+T_BELOW_1 = math.log(2.6) / 5  # InitFixedFalseDiscrete: x = 2.6 exp(-5 t) reaches 1
 
 CASES = {
     "InitStartNoFixed": Case(1, {"w": lambda t: 2 * e(-t)}),
@@ -126,6 +127,15 @@ CASES = {
     "InitAlgorithm": Case(1.2, {"x": lambda t: np.where(t <= math.log(2), e(-t),
                                                         0.5 * e(-2 * (t - math.log(2))))},
                           events=(math.log(2),), tol=1e-6),
+    "InitFixedFalseParameters": Case(1, {"x": lambda t: 2.6 * e(-5 * t),
+                                         "y": lambda t: 5 * 2.6 * e(-5 * t)}),
+    "InitFixedFalseDiscrete": Case(1, {"k": lambda t: np.where(t < T_BELOW_1, 5.0, 4.0),
+                                       "T0": lambda t: np.where(t < T_BELOW_1, 2.5, T_BELOW_1),
+                                       "x": lambda t: np.where(t < T_BELOW_1, 2.6 * e(-5 * t),
+                                                               e(-(t - T_BELOW_1)))},
+                                   events=(T_BELOW_1,), tol=1e-7,
+                                   rumoca="rumoca 0.10 refuses discrete initial unknowns ('a "
+                                          "discrete-time coordinate or its `pre`')"),
     "EnumCompare": Case(1, {"x": lambda t: e(-2 * t), "ratio": lambda t: 2 + 0 * t}),
     "EnumOrdinal": Case(1, {"x": lambda t: 13 * t}),
     "EnumArray": Case(1, {f"p[{i}]": (lambda t, i=i: e(-i * t)) for i in (1, 2, 3)},

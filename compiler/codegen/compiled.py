@@ -71,6 +71,7 @@ class CompiledModel:
     init_dependencies: tuple = ()  # per initial equation: state indices it depends on
     init_direct: tuple = ()  # ((equation index, state index), ...) fixed directly
     init_discrete: tuple = ()  # per initial equation: discrete variables it reads (names)
+    discrete_free: tuple = ()  # discrete variables declared with fixed = false (names)
     state_init: tuple = ()  # per state: (has an explicit start, stateSelect)
     init_optional: tuple = ()  # ((equation index, stateSelect), ...): the trailing initial
     #                            equations `v = start` that may complete an under-determined

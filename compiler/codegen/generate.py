@@ -549,6 +549,7 @@ class Generator:
             init_texts=init["texts"], init_spans=init["spans"],
             init_dependencies=init["dependencies"], init_direct=init["direct"],
             init_discrete=init["discrete"], state_init=tuple(self.causal.state_init),
+            discrete_free=tuple(n for n in discrete if n in self.vars and self.vars[n].free),
             init_optional=init["optional"],
             jac_rows=tuple(i for i, _, _ in entries), jac_cols=tuple(j for _, j, _ in entries),
             jac_constant=has_jac and not any(names_in(e) - prog.constants for _, _, e in entries),

@@ -16,7 +16,7 @@ import sympy
 from pshev_dsl import ast
 from pshev_dsl.diagnostics import ModifierError, NameLookupError, TypeMismatchError
 
-from compiler.dae import der_symbol
+from compiler.dae import der_symbol, pre_symbol
 
 from .clocks import lower_clocks
 from .connections import connection_equations
@@ -68,7 +68,7 @@ def flatten(library, qualname: str, span=None, modifiers=None, lower=True) -> Fl
         variables.append(var)
         if eq is not None:
             binding_eqs.append(eq)
-        if node.prefixes.variability == "parameter" and var.variability == "continuous" \
+        if node.prefixes.variability == "parameter" and var.variability != "parameter" \
                 and eq is None:
             binding_eqs.append(_free_parameter_equation(node, var))
     delay_vars, delay_eqs = _delay_helpers(ctx)
@@ -124,11 +124,15 @@ def _after_initialization(ctx, value) -> bool:
 
 
 def _free_parameter_equation(node, var) -> FlatEquation:
-    """der(p) = 0 of a parameter with fixed = false (context.free_parameter)."""
+    """der(p) = 0 of a Real parameter with fixed = false (context.free_parameter), p =
+    pre(p) of an Integer or Boolean one (a discrete variable that no event changes)."""
+    parent = node.parent.path if node.parent else ""
+    note = "(parameter with fixed = false: constant after the initialization)"
+    if var.variability == "discrete":
+        return FlatEquation(var.symbol, pre_symbol(var.symbol),
+                            f"{var.name} = pre({var.name}) {note}", parent, var.span)
     return FlatEquation(der_symbol(var.symbol), sympy.Integer(0),
-                        f"der({var.name}) = 0 (parameter with fixed = false: constant after "
-                        "the initialization)", node.parent.path if node.parent else "",
-                        var.span)
+                        f"der({var.name}) = 0 {note}", parent, var.span)
 
 
 def _check_simulatable(scope, qualname, span):
@@ -178,7 +182,8 @@ def _flat_var(ctx: Flattener, node: Node, root: Node, when_targets: set):
         ctx.check_fits(node.builtin, value, getattr(node.mod.value.expr, "span", None)
                        or _span(node), f"'{node.path}'")
         if variability == "parameter" and _after_initialization(ctx, value):
-            variability = "continuous"  # depends on a parameter with fixed = false
+            # it depends on a parameter with fixed = false
+            variability = "continuous" if node.builtin == "Real" else "discrete"
             ctx.initialized.add(node.symbol)
         if variability in ("parameter", "constant"):
             binding = value

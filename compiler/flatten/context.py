@@ -178,7 +178,8 @@ class Flattener:
     def variability(self, node: Node) -> str:
         v = node.prefixes.variability
         if v == "parameter" and self.free_parameter(node):
-            return "continuous"  # an unknown of the initialization, constant afterwards
+            # an unknown of the initialization, constant afterwards
+            return "continuous" if node.builtin == "Real" else "discrete"
         if v in ("parameter", "constant"):
             return v
         if v == "discrete" or node.builtin in ("Integer", "Boolean", "String"):
@@ -187,9 +188,10 @@ class Flattener:
 
     def free_parameter(self, node: Node) -> bool:
         """A parameter declared with `fixed = false` (Modelica 3.6, 8.6): computed by the
-        initial equations, constant afterwards. pshev makes it a variable with
-        der(p) = 0 (flatten/__init__.py adds the equation), so the initialization solves
-        for it and the integration keeps it exactly."""
+        initial equations, constant afterwards. pshev makes a Real one a variable with
+        der(p) = 0 and an Integer or Boolean one a discrete variable with p = pre(p)
+        (flatten/__init__.py adds the equation), so the initialization solves for it and
+        the integration and the events keep it exactly."""
         hit = self._free.get(id(node))
         if hit is None:
             sub = node.mod.subs.get("fixed")
@@ -197,10 +199,11 @@ class Flattener:
             if sub is not None and sub.value is not None:
                 v = self.to_python(self.binding_value(node, sub.value), sub.value.expr)
                 hit = v is False
-            if hit and node.builtin != "Real":
+            if hit and node.builtin not in ("Real", "Integer", "Boolean"):
                 raise TypeMismatchError(f"parameter '{node.path}' has fixed = false: pshev "
-                                        "computes Real parameters at initialization, not "
-                                        f"{node.builtin} ones", sub.span or node.decl.span)
+                                        "computes Real, Integer and Boolean parameters at "
+                                        f"initialization, not {node.builtin} ones",
+                                        sub.span or node.decl.span)
             if hit and node.mod.value is not None:
                 raise TypeMismatchError(f"parameter '{node.path}' has fixed = false and a "
                                         "binding: write the binding as an initial equation",

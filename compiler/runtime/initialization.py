@@ -89,6 +89,7 @@ class Initializer:
         rest = [k for k in range(required) if k not in direct_eqs]
         free = [i for i in range(c.n_states) if i not in fixed]
         match = self.plan(rest, free)
+        self.discrete_guesses(match)
         x = self.solve(x, match, fixed)
         self.check_redundant(x, match, fixed, repeated + [k for k in rest if k not in match])
         self.note_unused(x, self.lost(match))
@@ -218,6 +219,29 @@ class Initializer:
             "the initial conditions are under-specified; as OpenModelica and Dymola do, start "
             f"values complete them: {', '.join(parts)} (set `fixed = true` to make this "
             "explicit, or use --strict-init to refuse)")
+
+    def discrete_guesses(self, match) -> None:
+        """Discrete variables declared `fixed = false` (Integer and Boolean parameters so
+        declared among them) that no initial equation determines keep their start value:
+        a note, as for the states, or the error of --strict-init."""
+        taken = {u[1] for u in match.values() if isinstance(u, tuple) and u[0] == "d"}
+        left = [n for n in getattr(self.c, "discrete_free", ()) if n not in taken]
+        if not left:
+            return
+        starts = dict(zip(self.c.discrete_names, self.c.discrete_starts))
+        shown = ", ".join(f"{n} = {float(starts.get(n, 0.0)):.6g}" for n in left)
+        if self.strict:
+            raise InitializationError(
+                "the initial conditions are under-specified: nothing determines the "
+                f"value{'s' * (len(left) > 1)} of {', '.join(left)} (declared with "
+                "fixed = false)", None, ("add initial equations for them, or drop "
+                                         "`fixed = false` to start them at their start values",))
+        self.notes.append(
+            "the initial conditions are under-specified; no initial equation determines "
+            + ("these variables declared with fixed = false, so their start values are"
+               if len(left) > 1 else "this variable declared with fixed = false, so its "
+               "start value is") + f" used: {shown} (add initial equations "
+            "for them, or use --strict-init to refuse)")
 
     def note_unused(self, x, rows) -> None:
         """Explicit start values that could not be used and differ from the initial values
