@@ -125,13 +125,14 @@ def _brake(mu, w_small, fn):
     return lambda w: -mu * fn * math.tanh(w / w_small)
 
 
+SIMPLE = (planetary("sun", "carrier", "ring", 2.6),)  # sun, carrier and ring inertias
 LEVERS = {
     "PlanetaryStartsOnAll": Lever(
-        J={"sun": 0.05, "carrier": 0.4, "ring": 0.2}, rows=(planetary("sun", "carrier", "ring", 2.6),),
+        J={"sun": 0.05, "carrier": 0.4, "ring": 0.2}, rows=SIMPLE,
         w0={"sun": -16, "carrier": 10, "ring": 20},
         torque=lambda t, w: {"sun": 2, "carrier": 5, "ring": -0.3 * w["ring"]}),
     "PlanetaryStartsOnTwo": Lever(
-        J={"sun": 0.05, "carrier": 0.4, "ring": 0.2}, rows=(planetary("sun", "carrier", "ring", 2.6),),
+        J={"sun": 0.05, "carrier": 0.4, "ring": 0.2}, rows=SIMPLE,
         w0={"carrier": 10, "ring": 20}, phi0={"carrier": 0.2, "ring": -0.1},
         torque=lambda t, w: {"sun": 2 * math.sin(3 * t), "carrier": 5, "ring": -0.3 * w["ring"]}),
     "PlanetaryEngineShaft": Lever(
@@ -153,11 +154,12 @@ LEVERS = {
         torque=lambda t, w: {"mg1": 19.3, "mg2": 60 + 20 * math.sin(TWO_PI_4 * t),
                              "vehicle": -80}),
     "PlanetaryRingBrake": Lever(
-        J={"sun": 0.05, "carrier": 0.4, "ring": 0.2}, rows=(planetary("sun", "carrier", "ring", 2.6),),
+        J={"sun": 0.05, "carrier": 0.4, "ring": 0.2}, rows=SIMPLE,
         w0={"sun": -20, "carrier": 5, "ring": 14.6153846153846},
         torque=lambda t, w: {"carrier": 3, "ring": _brake(0.3, 0.5, 400 * t)(w["ring"])}),
     "PlanetarySampledPI": Lever(
-        J={"mg1": 0.05, "engine": 0.25, "ring": 1.5}, rows=(planetary("mg1", "engine", "ring", 2.6),),
+        J={"mg1": 0.05, "engine": 0.25, "ring": 1.5},
+        rows=(planetary("mg1", "engine", "ring", 2.6),),
         w0={"engine": 10, "ring": 12},
         torque=lambda t, w: {"engine": 20, "ring": -0.5 * w["ring"]},
         pi=PI("engine", 15, k=0.8, Ti=0.05, Ts=0.01, drives="mg1")),

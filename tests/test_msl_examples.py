@@ -34,6 +34,10 @@ FAST = {
 
 # example -> what it needs (docs/msl.md says more)
 KNOWN_FAILURES = {
+    "Modelica.Mechanics.Rotational.Examples.LossyGearDemo2":
+        "runs through its singular configurations (continuous signals within 4.4e-6), but "
+        "from 0.3083 to 0.3331 s, both elements at rest, it puts the gear at its holding "
+        "limit where Dymola puts the bearing: bearingFriction.startForward 0 against 1",
     "Modelica.Mechanics.Translational.Examples.Friction":
         "stop2 hits its stop at 0.0605970956 s (the exact crossing: scipy DOP853 at 1e-12 gives "
         "0.0605970956085); Dymola's event is 1.4e-7 s earlier, so at that reference instant its "
@@ -54,11 +58,7 @@ KNOWN_FAILURES = {
         "strict (noEvent) trigger switches where an integrator stage first passes the fold: "
         "period 49.5 ms against 50",
 }
-ERRORS = {  # examples that stop with an error message (no result to compare)
-    "Modelica.Mechanics.Rotational.Examples.LossyGearDemo2":
-        "both frictions lock together again at 0.0636 s: their linear system is singular and "
-        "no other mode configuration is consistent (the start one is left as Dymola does)",
-}
+ERRORS: dict = {}  # examples that stop with an error message (no result to compare)
 
 
 def _params():
@@ -125,24 +125,32 @@ def test_result_csv_passes_the_shared_compare_tool(tmp_path):
     assert done.returncode == 0, done.stdout + done.stderr
 
 
-def test_lossy_gear_demo2_leaves_its_singular_start_configuration_as_dymola():
-    # At t = 0 both frictions are stuck (a singular linear system for their path
-    # parameters); the event iteration at the start searches the mode configurations and
-    # takes both elements starting backward, as the reference (bearingFriction.startBackward
-    # at t = 0). The run then stops at 0.0636 s, where both lock together again (a singular
-    # configuration no other one replaces; docs/msl.md): up to there the result meets the
-    # reference by the 2e-3 rule.
+def test_lossy_gear_demo2_runs_through_its_singular_configurations():
+    """Both frictions are stuck at t = 0 and lock together again at 0.0636 and 0.3083 s: the
+    split of the torque between them is not unique, the locked system singular. The event
+    iteration then searches the mode configurations (Hybrid.from_singular): at the start
+    both elements starting backward, as the reference; at 0.0636 s, where no configuration
+    is consistent with the relations as evaluated, the bearing held at its limit (its
+    `sa > tau0_max` exactly at the boundary, sa = tau0_max: stuck at the limit and sliding
+    at zero acceleration are one state), gear stuck, as the reference. The motion is the
+    reference's (within 4.4e-6 of the range); the run ends at 0.5 s."""
     from pshev_dsl import api
-    from pshev_dsl.diagnostics import SimulationError
 
     name = "Modelica.Mechanics.Rotational.Examples.LossyGearDemo2"
-    with pytest.raises(SimulationError, match="singular at time 0.0635") as info:
-        api.load(name).simulate(stop=0.5, interval=5e-4, event_points=True, progress=False)
-    part = info.value.partial
-    assert part.time[-1] > 0.063
+    res = api.load(name).simulate(stop=0.5, interval=5e-4, event_points=True, progress=False)
+    assert res.time[-1] == 0.5
     ref, signals = reference(name)
-    keep = np.asarray(ref["time"]) < part.time[-1] - 1e-3
-    early = {k: np.asarray(v)[keep] for k, v in ref.items()}
-    outcome = compare_with_reference(part, early, signals)
-    assert all(ok for ok, _ in outcome.values()), format_outcome(outcome)
-    assert part["bearingFriction.startBackward"][0] == 1 and part["gear.mode"][3] == -1
+    outcome = compare_with_reference(res, ref, signals)
+    assert [s for s, (ok, _) in outcome.items() if not ok] == \
+        ["bearingFriction.startForward"], format_outcome(outcome)
+    t, w = np.asarray(res.time), np.asarray(res["Inertia2.w"])
+    bearing, gear = np.asarray(res["bearingFriction.mode"]), np.asarray(res["gear.mode"])
+    assert res["bearingFriction.startBackward"][0] == 1 and gear[3] == -1
+    rest = (t > 0.0636) & (t < 0.2303)  # both hold: at rest, the bearing labelled forward
+    assert np.max(np.abs(w[rest])) < 1e-9 and np.all(bearing[rest] == 1) and \
+        np.all(gear[rest] == 0)
+    breakaway = t[np.argmax((t > 0.1) & (gear == 1))]  # the reference's: 0.230374016 s
+    assert abs(breakaway - 0.230374016) < 1e-6
+    forward = np.asarray(res["bearingFriction.startForward"])
+    miss = (t > 0.3084) & (t < 0.3331)  # the difference: ours holds the gear at its limit
+    assert np.all(forward[miss] == 0) and np.all(forward[(t > 0.3332) & (t < 0.456)] == 1)

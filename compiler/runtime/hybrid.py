@@ -55,6 +55,7 @@ ONE_STEP = ("DOPRI5", "RK45", "RK23", "DOP853")
 # zero in exact arithmetic (the path parameter of a free clutch, computed from relative
 # accelerations) would otherwise fire an event at nearly every step on its rounding noise.
 CROSSING_EPS = 1e-12
+BOUNDARY_FLIPS = 2  # most relations at their boundary held at the other value (from_singular)
 
 
 def _span(s):
@@ -269,11 +270,14 @@ class Hybrid(Events):
         relations on the undetermined path parameters decide only from pre(mode) == Stuck
         on, i.e. in the event iteration at the start time, where from_singular leaves it)."""
         try:
-            return self.evaluate(t, x, time_event)
+            values = self.evaluate(t, x, time_event)
         except SingularSystem:
             if not self.initializing:
                 raise
             return [self.knowns[s] != 0.0 for s in self.slots]
+        for k, v in getattr(self, "held", {}).items():  # at their boundary (from_singular)
+            values[k] = v
+        return values
 
     def mixed(self, t, x, time_event, cycle):
         """A mixed system whose Boolean iteration cycles (e.g. a friction element switching
@@ -311,26 +315,67 @@ class Hybrid(Events):
         base = list(d)
         forced = [s for s in sorted(set(self.layout.bound_slots) & set(self._discrete_slots))
                   if d[s] in (0.0, 1.0)]
-        for n in range(1, min(SINGULAR_FLIPS, len(forced)) + 1):
-            for flips in combinations(forced, n):
-                d[:] = base
-                for s in flips:
-                    d[s] = 1.0 - d[s]
-                self.refresh()
-                try:
-                    changes, r, m = self.one_pass(t, x, time_event)
-                    if not set(forced).intersection(changes):
-                        for _ in range(MAX_ITERATIONS):  # the rest follows the configuration
-                            if not changes:
-                                return r, m
-                            changes, r, m = self.one_pass(t, x, time_event)
-                            if set(forced).intersection(changes):
-                                break
-                except SingularSystem:
-                    continue
+        for boundary in (False, True):  # the relations as evaluated first, in every one
+            for n in range(1, min(SINGULAR_FLIPS, len(forced)) + 1):
+                for flips in combinations(forced, n):
+                    for held in self.boundary_choices(t, x, base, flips, boundary):
+                        self.held = held
+                        try:
+                            found = self.keeps(t, x, time_event, forced)
+                        finally:
+                            self.held = {}
+                        if found is not None:
+                            return found
         d[:] = base
         self.refresh()
         raise error
+
+    def boundary_choices(self, t, x, base, flips, boundary: bool):
+        """The relation values to try in a configuration: as evaluated (not `boundary`), or
+        with 1 to BOUNDARY_FLIPS of the relations at their boundary (|g| <= CROSSING_EPS)
+        held at the other value, fewest first. A relation at its boundary is the complementarity
+        condition met with equality (a friction element's path parameter exactly at its
+        holding limit, sa = tau0_max, where stuck at the limit and sliding at zero
+        acceleration are one state): both of its values are consistent."""
+        d = self.knowns
+
+        def set_up():
+            d[:] = base
+            for s in flips:
+                d[s] = 1.0 - d[s]
+            self.refresh()
+
+        set_up()
+        if not boundary:
+            yield {}
+            return
+        try:
+            g = self.fns["crossings"](t, x)
+        except SingularSystem:
+            return
+        edge = [k for k, v in enumerate(g) if abs(v) <= CROSSING_EPS
+                and not self.c.relation_is_time[k]]
+        for n in range(1, min(BOUNDARY_FLIPS, len(edge)) + 1):
+            for ks in combinations(edge, n):
+                set_up()
+                yield {k: not self.tests[k](g[k]) for k in ks}
+
+    def keeps(self, t, x, time_event, forced):
+        """(r, m) when passes of the discrete equations from the configuration set up keep
+        every forced value and settle; None otherwise (or when the system stays singular)."""
+        try:
+            changes, r, m = self.one_pass(t, x, time_event)
+            if set(forced).intersection(changes):
+                return None
+            for _ in range(MAX_ITERATIONS):  # the rest follows the configuration
+                if not changes:
+                    return r, m
+                changes, r, m = self.one_pass(t, x, time_event)
+                if set(forced).intersection(changes):
+                    return None
+        except SingularSystem:
+            return None
+        return None
 
     def settle(self, t, x, time_event: bool = False):
         """The event iteration at (t, x); returns the states (changed by reinit)."""
