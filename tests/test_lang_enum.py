@@ -72,6 +72,52 @@ def test_an_unknown_literal_is_a_located_error():
     assert m.flat() is not None
 
 
+MIXED = """model Mixed "comparisons across enumeration types"
+  type Gear = enumeration(first, second);
+  type Mode = enumeration(off, on);
+  type Speed = Gear "a short type of Gear: the same enumeration";
+  parameter Gear g = Gear.second;
+  parameter Mode m = Mode.on;
+  Speed s(start = Gear.second);
+  Real x(start = 1, fixed = true);
+equation
+  when time > 0.5 then
+    s = Gear.first;
+  end when;
+  der(x) = if {cond} then -x else x;
+end Mixed;
+"""
+
+
+@pytest.mark.parametrize("cond, needle", [
+    ("g == Mode.on", "'==' compares values of two enumeration types, Mixed.Gear and Mixed.Mode"),
+    ("g < m", "'<' compares values of two enumeration types, Mixed.Gear and Mixed.Mode"),
+    ("s <> Mode.off", "'<>' compares values of two enumeration types, Mixed.Gear and "
+                      "Mixed.Mode"),
+    ("g == 2", "'==' compares a value of the enumeration Mixed.Gear with a number"),
+])
+def test_comparing_two_enumeration_types_or_a_number_is_a_located_error(tmp_path, cond, needle):
+    """Modelica compares values of one enumeration type only; pshev computes with ordinals,
+    so Gear.second == Mode.on used to be silently true."""
+    f = tmp_path / "Mixed.mo"
+    f.write_text(MIXED.replace("{cond}", cond))
+    with pytest.raises(PshevError) as info:
+        api.load(str(f), model="Mixed").flat()
+    assert needle in info.value.render()
+    assert info.value.span is not None and info.value.span.line == 13
+
+
+@pytest.mark.parametrize("cond, rate", [("g == Gear.second and s == g", -1.0),
+                                        ("Integer(g) == Integer(m)", -1.0),
+                                        ("s >= Gear.second", -1.0), ("m == Mode.off", 1.0)])
+def test_comparisons_within_one_enumeration_type_run(tmp_path, cond, rate):
+    f = tmp_path / "Mixed.mo"
+    f.write_text(MIXED.replace("{cond}", cond))
+    res = api.load(str(f), model="Mixed").simulate(stop=0.4, interval=0.1, tolerance=1e-10,
+                                                    progress=False)
+    assert res["x"][-1] == pytest.approx(math.exp(rate * 0.4), rel=1e-8)
+
+
 @pytest.mark.parametrize("model", ["Enums.Shift", "Enums.Indexed"])
 def test_rumoca_gives_the_same(model):
     rm = pytest.importorskip("rumoca", reason="rumoca is not installed (pip install rumoca)")

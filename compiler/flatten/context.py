@@ -67,7 +67,7 @@ class Flattener:
         own_dims = tuple(self._dim(d, env, mod, comp, k) for k, d in enumerate(comp.dims))
         check_array_size(own_dims + tdims, comp.span, f"'{comp.name}'")
         node = Node(path, parent, cls, builtin, merge(mod, tmod, name=comp.name), prefixes,
-                    comp, ctx=self, connector=t.connector)
+                    comp, ctx=self, connector=t.connector, enum=t.enum)
         if own_dims or tdims:
             node.elements = self._elements(node, mod, tmod, own_dims, tdims)
         else:
@@ -84,7 +84,8 @@ class Flattener:
             emod = merge(element_of(mod, idx), element_of(tmod, idx[len(own_dims):])
                          if tdims else tmod, name=name)
             el = Node(name, node.parent, node.scope, node.builtin, emod,
-                      node.prefixes, node.decl, ctx=self, connector=node.connector)
+                      node.prefixes, node.decl, ctx=self, connector=node.connector,
+                      enum=node.enum)
             self._register(el)
             arr[tuple(i - 1 for i in idx)] = el
         return arr

@@ -13,13 +13,14 @@ import numpy as np
 import sympy
 
 from pshev_dsl import ast
-from pshev_dsl.diagnostics import (ArraySizeError, LimitError, NameLookupError,
+from pshev_dsl.diagnostics import (ArraySizeError, LimitError, NameLookupError, PshevError,
                                    TypeMismatchError)
 
 from compiler.dae import TIME, der_symbol, pre_symbol
 
 from . import builtins as bi
 from . import clockops
+from .scope import enumeration_of
 
 RELATIONS = {"<": sympy.Lt, "<=": sympy.Le, ">": sympy.Gt, ">=": sympy.Ge}
 EQUALITIES = {"==": sympy.Eq, "<>": sympy.Ne}
@@ -138,8 +139,46 @@ class Evaluator:
             chain.append(chain[-1].left)
         value = self.ev(chain[-1].left, env)
         for link in reversed(chain):
-            value = self._fold(link, value, self.ev(link.right, env))
+            right = self.ev(link.right, env)
+            if link.op in RELATIONS or link.op in EQUALITIES:
+                self._check_enumerations(link, value, right, env)
+            value = self._fold(link, value, right)
         return value
+
+    def _check_enumerations(self, e, a, b, env):
+        """Modelica compares enumeration values of one type only (3.6, 4.9.5): two
+        different enumeration types, or an enumeration value and a number, are an error
+        (pshev computes with ordinals, so it would otherwise compare them silently)."""
+        ta, tb = self._enumeration(e.left, a, env), self._enumeration(e.right, b, env)
+        if ta == tb or (ta is None and tb is None):
+            return
+        if ta is not None and tb is not None:
+            raise TypeMismatchError(f"'{e.op}' compares values of two enumeration types, "
+                                    f"{ta} and {tb}", e.span)
+        other = e.right if ta is not None else e.left
+        if isinstance(other, ast.Number):
+            raise TypeMismatchError(f"'{e.op}' compares a value of the enumeration "
+                                    f"{ta or tb} with a number: compare with a literal of "
+                                    f"{ta or tb}, or convert it with Integer()", e.span)
+
+    def _enumeration(self, expr, value, env):
+        """The enumeration type of an operand, when it is a literal (E.a) or an instance
+        of an enumeration type; None otherwise (unknown counts as no enumeration)."""
+        if not isinstance(expr, ast.ComponentRef):  # Integer(e) is no enumeration value
+            return None
+        if env.locals is not None and expr.parts[0].name in env.locals:
+            return None  # a function's variable: its value may be an argument's symbol
+        if isinstance(value, sympy.Symbol):
+            node = self.ctx.node_of.get(value)
+            return getattr(node, "enum", None)
+        if len(expr.parts) >= 2 and env.lex and not any(p.subscripts for p in expr.parts):
+            head = ast.ComponentRef(expr.parts[:-1], expr.global_, expr.span)
+            try:
+                found = enumeration_of(env.lex, head)
+            except PshevError:
+                return None
+            return found.qualname if found is not None else None
+        return None
 
     def _fold(self, e, a, b):
         try:

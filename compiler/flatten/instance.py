@@ -157,6 +157,7 @@ class Node:
     ctx: object = None
     symbol: object = None  # the sympy Symbol of a scalar built-in instance
     connector: bool = False  # an instance of a connector class (structured or short)
+    enum: Optional[str] = None  # the enumeration type of an enumeration-valued instance
     _children: dict = field(default_factory=dict)
     _removed: set = field(default_factory=set)
     _outer: set = field(default_factory=set)  # names of `outer` elements (the inner's nodes)
@@ -302,6 +303,7 @@ class TypeInfo:
     prefixes: ast.Prefixes
     dims: tuple
     connector: bool  # some class in the chain is a connector
+    enum: Optional[str] = None  # the enumeration type at the end of the chain, if any
 
 
 @dataclass(frozen=True)
@@ -314,6 +316,7 @@ class _Chain:
     prefixes: ast.Prefixes
     dims: tuple  # ((dimension expr, class Scope), ...)
     connector: bool
+    enum: Optional[str] = None  # an enumeration type's qualified name
 
 
 _CHAINS: dict = {}
@@ -331,7 +334,8 @@ def type_chain(scope: Scope, ref: ast.ComponentRef, env_node: Node, ctx) -> Type
         if modification is not None:
             mod = merge(mod, from_ast(modification, Env(env_node, cls)))
     dims = tuple(ctx.structural_int(d, Env(env_node, cls)) for d, cls in chain.dims)
-    return TypeInfo(chain.builtin, chain.scope, mod, chain.prefixes, dims, chain.connector)
+    return TypeInfo(chain.builtin, chain.scope, mod, chain.prefixes, dims, chain.connector,
+                    chain.enum)
 
 
 def _chain(scope: Scope, ref: ast.ComponentRef) -> _Chain:
@@ -341,7 +345,8 @@ def _chain(scope: Scope, ref: ast.ComponentRef) -> _Chain:
     steps, prefixes, dims, connector = [], ast.Prefixes(), [], False
     while True:
         if cls.cls.enumeration is not None:  # values are the ordinals 1..n (an Integer)
-            return _Chain("Integer", None, tuple(steps), prefixes, tuple(dims), connector)
+            return _Chain("Integer", None, tuple(steps), prefixes, tuple(dims), connector,
+                          cls.qualname)
         connector = connector or cls.kind == "connector"
         exts = [e for e in cls.cls.elements if isinstance(e, ast.Extends)]
         comps = [e for e in cls.cls.elements if isinstance(e, ast.Component)]
