@@ -384,6 +384,10 @@ def _as_part(m, err) -> str | None:
     from pshev_dsl.diagnostics import InitializationError, ModifierError, StructureError
     if isinstance(err, ModifierError) and "has no value" in err.message:
         return f"not analysed on its own: {err.message.split(':')[0]}, to be given where it is used"
+    from compiler.flatten.clocks import CLOCKED_WHERE_USED
+    if isinstance(err, StructureError) and CLOCKED_WHERE_USED in err.message:
+        return ("a clocked block: its clock comes from its connectors where it is used, "
+                "not analysed on its own")
     singular = isinstance(err, StructureError) and "structurally singular" in err.message
     if not (singular or isinstance(err, InitializationError)):
         return None

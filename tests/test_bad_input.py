@@ -146,3 +146,26 @@ def test_a_users_component_file_is_still_checked_as_a_model(tmp_path, capsys):
         "extends Interfaces.", "extends Electrical.Analog.Interfaces."))
     status, _, err = check(capsys, "check", path, "--model", "Resistor")
     assert status == 2 and "structurally singular" in err, err
+
+
+def test_check_the_pshev_library_with_its_clocked_controller(capsys):
+    """PSHEV.DCCSClocked's blocks and PSHEV.SensorsClocked's take their clock from their
+    connectors where they are used: checked on their own they are library classes, not
+    errors (they were: 'cannot be inferred'), and the clocked DCCS with its inputs unconnected
+    is balanced (its inputs were counted as unknowns of its clocked partition: 263 equations
+    for 269 variables)."""
+    status, out, err = check(capsys, "check", "PSHEV.DCCSClocked", "PSHEV.SensorsClocked")
+    assert status == 0, err
+    assert "PSHEV.DCCSClocked.ADFC: ok as a library class (a clocked block: its clock comes " \
+           "from its connectors where it is used, not analysed on its own)" in out
+    assert "PSHEV.SensorsClocked.Resolver: ok as a library class (a clocked block" in out
+    assert "PSHEV.DCCSClocked.DCCS: ok (" in out
+
+
+def test_a_clocked_model_without_a_clock_is_still_an_error(tmp_path, capsys):
+    """A model (no connectors to take a clock from) whose clocked equations have no clock."""
+    path = model_file(tmp_path, "model NoClock\n  Real y(start = 0);\nequation\n"
+                                "  y = previous(y) + 1;\nend NoClock;\n")
+    status, _, err = check(capsys, "check", str(path))
+    assert status == 2
+    assert "cannot be inferred: sample one of its inputs with a clock" in err

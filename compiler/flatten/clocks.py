@@ -189,14 +189,23 @@ def _name(op) -> str:
             "assign": "clocked when-clause"}.get(op.kind, op.kind)
 
 
+CLOCKED_WHERE_USED = "clocked where the block is used"
+
+
 def _no_clock(parts, root):
+    inputs = sorted(str(s) for s, v in parts.vars.items() if parts.find(s) == root and (
+        v.top_input or v.causality == "output" and "." not in v.name))
     for eq in parts.flat.equations:
         if parts.root_of(eq.lhs) == root or parts.root_of(eq.rhs) == root:
             names = sorted(str(s) for s in parts.members(eq.lhs) | parts.members(eq.rhs)
                            if s in parts.vars)
-            return StructureError("the clock of this clocked partition (variables "
-                                  f"{', '.join(names[:4]) or 'none'}) cannot be inferred: "
-                                  "sample one of its inputs with a clock, sample(u, "
+            head = ("the clock of this clocked partition (variables "
+                    f"{', '.join(names[:4]) or 'none'}) cannot be inferred: ")
+            if inputs:  # a clocked block: its inputs carry the clock of where it is used
+                return StructureError(head + f"its connectors {', '.join(inputs[:4])} are "
+                                      f"{CLOCKED_WHERE_USED}; on its own, sample an input "
+                                      "with a clock, sample(u, Clock(interval))", eq.span)
+            return StructureError(head + "sample one of its inputs with a clock, sample(u, "
                                   "Clock(interval))", eq.span)
     op = next((o for o in parts.flat.clock_ops if parts.find(o.symbol) == root), None)
     return StructureError("the clock of this clocked expression cannot be inferred: sample "
@@ -387,7 +396,7 @@ class Lowering:
         for eq in eqs:
             self.check_clocked(eq)
         unknowns = [s for s in self.parts.vars if s in self.clocked_vars and
-                    self.parts.find(s) == root]
+                    self.parts.find(s) == root and not self.parts.vars[s].top_input]
         sides = [(eq, self.inline(eq.lhs), self.inline(eq.rhs)) for eq in eqs]
         actions = [("assign", v, e) for v, e in solve_partition(sides, unknowns)]
         if root in self.last:
