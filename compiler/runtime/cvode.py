@@ -154,7 +154,7 @@ class CVodeSolver:
             self.k = np.array(fns["native_knowns"](), dtype=float)
         self.frozen[:len(self.c.relation_slots)] = self.events.values()
 
-    def run(self, times, j: int, out) -> int:
+    def run(self, times, j: int, out, max_steps: int = STEPS_PER_CALL) -> int:
         """As NativeSolver.run: (DONE, CROSSED or BUDGET), the next output index in self.j."""
         from compiler.runtime.native_solver import DONE
 
@@ -164,7 +164,7 @@ class CVodeSolver:
         status = self.lib.pshev_cv_run(
             self.handle, self.t, self.t_bound, _ptr(self.k), _ptr(times), len(times), j,
             _ptr(out), _ptr(self.frozen), len(self.c.relation_slots), _ptr(self.watch),
-            len(self.watch), _ptr(self.ops), self.eps, STEPS_PER_CALL, _ptr(y), _ptr(info))
+            len(self.watch), _ptr(self.ops), self.eps, int(max_steps), _ptr(y), _ptr(info))
         self.t, self.t_old, self.j = float(info[0]), float(info[2]), int(info[3])
         self.h = float(info[1]) or self.h
         self.steps += int(info[4])

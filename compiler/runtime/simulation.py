@@ -71,9 +71,9 @@ MIN_VECTOR_OUTPUTS = 8  # fewer buffered output points are evaluated one by one
 class StiffSwitch(Exception):
     """Method auto ran DOPRI5 and it detected stiffness at time `t`: run again implicitly."""
 
-    def __init__(self, t: float, native=None):
+    def __init__(self, t: float, native=None, trial=None):
         super().__init__(t)
-        self.t, self.native = t, native
+        self.t, self.native, self.trial = t, native, trial
 
 
 def simulate(compiled, start=None, stop=None, interval=None, tolerance=None, method=None,
@@ -118,9 +118,11 @@ def simulate(compiled, start=None, stop=None, interval=None, tolerance=None, met
         stiff_method, why = _stiff_method(stiff.native)
         how = ("CVODE's BDF on the model's C functions" if stiff_method == CVODE else
                f"{FALLBACK_METHOD} and the generated Jacobian{why}")
+        trial = (f"; {stiff.trial.text()}" if stiff.trial is not None and stiff_method == CVODE
+                 else "")
         notes.append(f"method auto switched to {stiff_method}: {NATIVE} detected "
                      f"stiffness at time {stiff.t:.6g} (its step was limited by stability, "
-                     f"not accuracy), and the run was repeated with {how}")
+                     f"not accuracy){trial}, and the run was repeated with {how}")
         opts["method"] = stiff_method
         return _simulate(compiled, opts, params, progress, event_points, notes, strict_init)
 
@@ -464,6 +466,7 @@ class Integration:
         self.stats = stats
         self.progress = Progress(opts["start"], opts["stop"], progress)
         self.output_wall = 0.0
+        self.kept_dopri5 = False  # method auto kept DOPRI5 after a stiffness detection
         events.zeno_interval, events.zeno_stop = opts["interval"], opts["stop"]
 
     def run(self, x0, times) -> np.ndarray:
@@ -594,11 +597,23 @@ class Integration:
         return k, solver.t, np.array(solver.y, dtype=float), False
 
     def note_stiffness(self, solver) -> None:
-        """Under method auto: run again with CVODE or LSODA (StiffSwitch); else a note, once
-        per run (the check goes off for the rest of the solver's life)."""
-        if self.opts.get("auto"):
-            raise StiffSwitch(solver.t, self.opts.get("native"))
+        """Under method auto: run again with CVODE or LSODA (StiffSwitch) unless a CVODE
+        trial from here (stiffchoice.py) costs more than DOPRI5 goes on costing; else, and
+        when DOPRI5 is kept, a note, once per run (the check goes off for the rest of the
+        run)."""
         solver.stiff_check = 0
+        if self.kept_dopri5:
+            return
+        if self.opts.get("auto"):
+            from compiler.runtime import stiffchoice
+
+            trial = stiffchoice.trial(self, solver)
+            if trial.switch:
+                raise StiffSwitch(solver.t, self.opts.get("native"), trial)
+            self.kept_dopri5 = True
+            self.stats.notes.append(f"method auto kept {NATIVE}: it detected stiffness at "
+                                    f"time {solver.t:.6g}, but {trial.text()}")
+            return
         if not any("stiffness" in n for n in self.stats.notes):
             self.stats.notes.append(f"DOPRI5 detected stiffness at time {solver.t:.6g} (its "
                                     "step was limited by stability, not accuracy); if the "
