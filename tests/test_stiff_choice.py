@@ -91,3 +91,46 @@ def test_auto_keeps_dopri5_where_cvode_would_cost_more(forced, monkeypatch):
     ref = reference(res.time)
     for i, name in enumerate(("x", "u", "y")):
         assert np.max(np.abs(res[name] - ref[i])) < 10 * TOL, name
+
+
+PLANT_NAMES = ("plant.vehicle.w", "plant.engine.w", "plant.mg1.w", "plant.mg2.w")
+
+
+@pytest.fixture(scope="module")
+def compliant_plant(tmp_path_factory):
+    """benchmarks/bench_plant.py's PlantMTCompliant: examples/plant_mt.pshev with the
+    compliant Ravigneaux gearset (6 s, ~800 backlash events)."""
+    from helpers import PROJECT_ROOT
+
+    path = tmp_path_factory.mktemp("plant") / "plant_mt_compliant.pshev"
+    path.write_text((PROJECT_ROOT / "examples" / "plant_mt.pshev").read_text() +
+                    "\nmodel PlantMTCompliant\n  extends PlantMT(plant(compliantGears=true));\n"
+                    "end PlantMTCompliant;\n")
+    return api.load(str(path), model="PlantMTCompliant")
+
+
+@pytest.mark.slow
+def test_auto_keeps_dopri5_on_the_compliant_plant(compliant_plant, monkeypatch):
+    """DOPRI5's stiffness test fires at t = 3.8 (the mesh modes); the trial finds CVODE
+    ~2.7x dearer there (its BDF steps are 4x shorter than DOPRI5's), so auto is DOPRI5's run."""
+    trials = recorded(monkeypatch)
+    res = compliant_plant.simulate(progress=False, stop=6.0, interval=1e-3, tolerance=1e-6)
+    assert res.stats.method == "DOPRI5" and len(trials) == 1, res.stats.notes
+    assert 3.0 < trials[0].t < 4.5 and trials[0].cvode_cost > 1.5 * trials[0].dopri5_cost
+    dopri5 = compliant_plant.simulate(progress=False, stop=6.0, interval=1e-3, tolerance=1e-6,
+                                      method="DOPRI5")
+    for name in PLANT_NAMES:
+        np.testing.assert_array_equal(res[name], dopri5[name])
+
+
+@pytest.mark.slow
+def test_cvode_on_the_compliant_plant_agrees_with_a_tight_dopri5(compliant_plant):
+    """To t = 2 s (the first backlash events, ~650 of them near t = 1.2): CVODE at 1e-6
+    against DOPRI5 at 1e-9 (measured: vehicle 2.2e-5 rad/s, engine 7.9e-4, motors 0.08, the
+    motors' speeds carrying the mesh vibration; DOPRI5 at 1e-8 is as far off)."""
+    run = dict(progress=False, stop=2.0, interval=1e-3)
+    cv = compliant_plant.simulate(method="CVODE", tolerance=1e-6, **run)
+    ref = compliant_plant.simulate(method="DOPRI5", tolerance=1e-9, **run)
+    assert cv.stats.state_events > 500
+    for name, bound in zip(PLANT_NAMES, (1e-4, 4e-3, 0.3, 0.3)):
+        assert np.max(np.abs(cv[name] - ref[name])) < bound, name

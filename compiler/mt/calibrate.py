@@ -57,7 +57,7 @@ class Plan:
 
 
 PLANS = {"ideal": Plan(MODELS["ideal"], GRID, "jerk", None),
-         "compliant": Plan(MODELS["compliant"], GRID_COMPLIANT, "felt", "DOPRI5")}
+         "compliant": Plan(MODELS["compliant"], GRID_COMPLIANT, "felt", None)}
 
 
 @dataclass(frozen=True)

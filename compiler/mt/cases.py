@@ -7,12 +7,6 @@ import numpy as np
 
 MODEL = "PSHEV.Scenarios.ModeTransition"
 MODELS = {"ideal": MODEL, "compliant": "PSHEV.Scenarios.ModeTransitionCompliant"}
-# The integration method per plant when --method is not given. The compliant planetary's mesh
-# modes (6-12 kHz, excited by the backlash) make DOPRI5's stiffness test fire, and auto would
-# rerun with LSODA, 30x slower (77 s against 2.4 s to 4.3 s); LSODA is no more accurate there:
-# with the backlash impacts and the quantised sensors, DOPRI5, LSODA and DOP853 at rtol 1e-6
-# differ by 40 % of the range of the TI torque and by 4 % of that of the speed (docs/mt.md).
-METHOD_BY_PLANT = {"ideal": None, "compliant": "DOPRI5"}
 
 # Scenario parameters `pshev mt --param NAME=VALUE` documents (any ModeTransition parameter is
 # accepted; these are the ones a study varies).

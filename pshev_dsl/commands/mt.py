@@ -45,7 +45,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--stop", type=float, help="stop time (default 5.5 s)")
     parser.add_argument("--method", default=None,
                         help="integration method (default: auto, the native DOPRI5 when "
-                             "numba is installed, else LSODA; DOPRI5 on the compliant plant)")
+                             "numba is installed, else LSODA; on the compliant plant auto keeps "
+                             "DOPRI5: docs/mt.md)")
     parser.add_argument("--json", action="store_true", help="print the table as JSON")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     from pshev_dsl.commands.mt_montecarlo import add_arguments as monte_carlo_arguments
@@ -75,7 +76,7 @@ def run(args) -> int:
     every = study.run_all(compiled, _specs(args, overrides, gain),
                           progress=False if args.quiet else None,
                           start=args.start, stop=args.stop, arms_window=args.arms_window,
-                          method=args.method or C.METHOD_BY_PLANT[args.plant])
+                          method=args.method)
     runs = [r for r in every if not r.spec.tag]
     sweep = [r for r in every if r.spec.tag.startswith("_j")]
     gains = [r for r in every if r.spec.tag.startswith("_L")]

@@ -40,7 +40,7 @@ def run_monte_carlo(args, compiled, overrides) -> int:
     strategies = [1, 2, 3] if args.strategy == "all" else [C.STRATEGY_IDS[args.strategy]]
     specs = MC.specs(MC.draws(args.monte_carlo, args.seed), strategies, args.jset, overrides)
     rows = MC.run(compiled, specs, start=args.start, stop=args.stop,
-                  method=args.method or C.METHOD_BY_PLANT[args.plant],
+                  method=args.method,
                   arms_window=args.arms_window, workers=args.workers,
                   scheduler=args.scheduler, processes=not args.threads,
                   progress=progress_of(args))
