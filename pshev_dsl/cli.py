@@ -38,7 +38,8 @@ def _simulate_options(p):
                    "output; --stop defaults to the last; with --event-points the events too")
     p.add_argument("--tolerance", type=float, help="relative tolerance of the integrator")
     p.add_argument("--method", help="auto (default: DOPRI5 if the model compiles natively, "
-                   "else LSODA; CVODE when DOPRI5 detects stiffness), DOPRI5 (compiled: C "
+                   "else LSODA; CVODE when DOPRI5 detects stiffness and a CVODE trial is "
+                   "cheaper), DOPRI5 (compiled: C "
                    "or numba), CVODE (SUNDIALS BDF on the C back end: pip install "
                    "'pshev[stiff]'), RK45, RK23, DOP853, BDF, Radau or LSODA")
     p.add_argument("--backend", choices=("auto", "c", "numba"),

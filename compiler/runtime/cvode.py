@@ -87,7 +87,8 @@ def driver():
             ("pshev_cv_dense", _I, [_P, _D, _P]),
             ("pshev_cv_run", _I, [_P, _D, _D, _P, _P, _I, _I, _P, _P, _I, _P, _I, _P, _D,
                                   _I, _P, _P]),
-            ("pshev_cv_locate", _D, [_P, _P, _I, _I, _I, _D, _D])):
+            ("pshev_cv_locate", _D, [_P, _P, _I, _I, _I, _D, _D]),
+            ("pshev_cv_counters", None, [_P, _P])):
         f = getattr(lib, name)
         f.restype, f.argtypes = res, args
     _LIB.append(lib)
@@ -177,6 +178,12 @@ class CVodeSolver:
             self.status = "finished"
         return int(status)
 
+    def counters(self) -> dict:
+        """CVODE's own counters since the last reset (c/cvode.c: pshev_cv_counters)."""
+        out = np.zeros(len(COUNTERS))
+        self.lib.pshev_cv_counters(self.handle, _ptr(out))
+        return dict(zip(COUNTERS, map(int, out)))
+
     def failure(self, status) -> SimulationError:
         code, t = int(self.info[7]), float(self.info[8])
         if status == -1 and 0 < code <= len(self.c.systems):
@@ -215,6 +222,8 @@ class CVodeSolver:
         return at
 
 
+COUNTERS = ("steps", "rhs calls", "Jacobian rhs calls", "Jacobians", "LU setups",
+            "error-test failures", "Newton iterations", "Newton failures", "last order")
 _FLAGS_TEXT = {-1: "too much work", -2: "too much accuracy requested",
                -3: "error test failures, or the step became too small",
                -4: "the Newton iteration did not converge", -8: "the rhs failed",

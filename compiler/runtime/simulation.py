@@ -25,11 +25,13 @@ NATIVE_AUTO_MAX_LINES lines (numba's compile time grows faster than
 the code: a 400-inertia chain would take ~40 s), else LSODA; the statistics say why. DOPRI5
 is the Dormand-Prince 5(4) pair (RK45's method) compiled with the model's functions
 (native.py, dopri5.py): whole segments run in machine code, and only events, samples and
-output buffers come back to Python. It detects stiffness (Hairer's test); under auto the
-run is then repeated (StiffSwitch; an explicit answer on a stiff model can be off by far
-more than the tolerance) with CVODE (cvode.py: SUNDIALS' BDF driven from C on the model's C
-library, events handed back as DOPRI5's) where the model has a C library and scikit-sundae
-is installed, else with LSODA, which switches between non-stiff Adams and stiff BDF on its
+output buffers come back to Python. It detects stiffness (Hairer's test); under auto a
+CVODE trial from there (stiffchoice.py) decides: where CVODE costs less per simulated second
+the run is repeated (StiffSwitch; an explicit answer on a stiff model can be off by far more
+than the tolerance) with CVODE (cvode.py: SUNDIALS' BDF driven from C on the model's C
+library, events handed back as DOPRI5's), else DOPRI5 goes on with a note (lightly damped
+modes that the answer must resolve anyway: the compliant plant). Where CVODE cannot run (no
+C library or no scikit-sundae) the run is repeated with LSODA, which switches between non-stiff Adams and stiff BDF on its
 own and uses the generated Jacobian in its stiff phases; the note says which and why.
 `method='DOPRI5'` only notes the stiffness. Explicit methods (DOPRI5, RK45, RK23, DOP853)
 never use a Jacobian; CVODE makes its own by difference quotients; BDF, Radau and LSODA get

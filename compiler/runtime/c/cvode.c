@@ -56,6 +56,9 @@ int CVodeGetNumErrTestFails(void *mem, long *n);
 int CVodeGetNumJacEvals(void *mem, long *n);
 int CVodeGetNumLinRhsEvals(void *mem, long *n);
 int CVodeGetNumLinSolvSetups(void *mem, long *n);
+int CVodeGetNumNonlinSolvIters(void *mem, long *n);
+int CVodeGetNumNonlinSolvConvFails(void *mem, long *n);
+int CVodeGetLastOrder(void *mem, int *q);
 void CVodeFree(void **mem);
 
 #define CV_BDF 2
@@ -228,6 +231,27 @@ static int64_t finish(pshev_cv *s, int64_t status, double t, double t_old, int64
     info[9] = (double)nje;
     info[10] = (double)nlu;
     return status;
+}
+
+/* Counters since the last reset (CVodeReInit), for benchmarks: 0 steps, 1 rhs calls (without
+ * the Jacobian's), 2 rhs calls of the difference-quotient Jacobian, 3 Jacobians, 4 LU setups,
+ * 5 error-test failures, 6 Newton iterations, 7 Newton convergence failures, 8 last order. */
+void pshev_cv_counters(void *p, double *out)
+{
+    pshev_cv *s = (pshev_cv *)p;
+    long v[8] = {0};
+    int q = 0;
+    CVodeGetNumSteps(s->mem, &v[0]);
+    CVodeGetNumRhsEvals(s->mem, &v[1]);
+    CVodeGetNumLinRhsEvals(s->mem, &v[2]);
+    CVodeGetNumJacEvals(s->mem, &v[3]);
+    CVodeGetNumLinSolvSetups(s->mem, &v[4]);
+    CVodeGetNumErrTestFails(s->mem, &v[5]);
+    CVodeGetNumNonlinSolvIters(s->mem, &v[6]);
+    CVodeGetNumNonlinSolvConvFails(s->mem, &v[7]);
+    CVodeGetLastOrder(s->mem, &q);
+    for (int i = 0; i < 8; i++) out[i] = (double)v[i];
+    out[8] = (double)q;
 }
 
 /* status: 0 t_bound reached, 1 a relation changed in the last step, 2 the step budget;
