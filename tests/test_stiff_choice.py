@@ -93,6 +93,23 @@ def test_auto_keeps_dopri5_where_cvode_would_cost_more(forced, monkeypatch):
         assert np.max(np.abs(res[name] - ref[i])) < 10 * TOL, name
 
 
+def test_auto_keeps_dopri5_where_cvode_fails_in_the_trial(forced, monkeypatch):
+    """A CVODE failure in the trial is no reason to rerun with CVODE: DOPRI5 goes on."""
+    from compiler.runtime import cvode
+    from pshev_dsl.diagnostics import SimulationError
+
+    def fail(self, times, j, out, max_steps=cvode.STEPS_PER_CALL):
+        raise SimulationError("the integrator CVODE failed at time 0.001 (test)")
+
+    monkeypatch.setattr(cvode.CVodeSolver, "run", fail)
+    res = forced.simulate(progress=False)
+    assert res.stats.method == "DOPRI5"
+    assert any("a CVODE trial from there failed (the integrator CVODE failed" in n
+               for n in res.stats.notes), res.stats.notes
+    ref = reference(res.time)
+    assert np.max(np.abs(res["x"] - ref[0])) < 10 * TOL
+
+
 PLANT_NAMES = ("plant.vehicle.w", "plant.engine.w", "plant.mg1.w", "plant.mg2.w")
 
 

@@ -37,13 +37,19 @@ class Trial:
     dopri5_cost: float
     problem: str = ""  # why CVODE could not be measured ('' if it was)
     whole: bool = False  # the trial ended (segment end, event) in its start-up: all of it
+    failed: str = ""  # CVODE's error in the trial ('' if none): DOPRI5 is kept
 
     @property
     def switch(self) -> bool:
-        """CVODE measured cheaper (or not measurable: the stiffness test decides, as before)."""
+        """CVODE measured cheaper, or not measurable (the stiffness test decides, as before);
+        never when CVODE failed in the trial."""
+        if self.failed:
+            return False
         return bool(self.problem) or self.cvode_cost < self.dopri5_cost
 
     def text(self) -> str:
+        if self.failed:
+            return f"a CVODE trial from there failed ({self.failed})"
         if self.problem:
             return f"a CVODE trial from there could not be measured ({self.problem})"
         return (f"a CVODE trial from there cost {self.cvode_cost:.3g} rhs calls per simulated "
@@ -77,7 +83,7 @@ def trial(integration, solver) -> Trial:
         else:
             cv.run(none, 0, out, TRIAL_STEPS)
     except SimulationError as e:
-        return Trial(t0, 0.0, 0, 0.0, h, dopri5, f"CVODE failed: {e}")
+        return Trial(t0, 0.0, 0, 0.0, h, dopri5, failed=str(e))
     span, steps = cv.t - t1, cv.steps - steps1
     if not span > 0:
         return Trial(t0, 0.0, steps, 0.0, h, dopri5, "it did not advance")
