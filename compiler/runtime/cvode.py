@@ -87,7 +87,8 @@ def driver():
             ("pshev_cv_dense", _I, [_P, _D, _P]),
             ("pshev_cv_run", _I, [_P, _D, _D, _P, _P, _I, _I, _P, _P, _I, _P, _I, _P, _D,
                                   _I, _P, _P]),
-            ("pshev_cv_locate", _D, [_P, _P, _I, _I, _I, _D, _D])):
+            ("pshev_cv_locate", _D, [_P, _P, _I, _I, _I, _D, _D]),
+            ("pshev_cv_counters", None, [_P, _P])):
         f = getattr(lib, name)
         f.restype, f.argtypes = res, args
     _LIB.append(lib)
@@ -154,7 +155,7 @@ class CVodeSolver:
             self.k = np.array(fns["native_knowns"](), dtype=float)
         self.frozen[:len(self.c.relation_slots)] = self.events.values()
 
-    def run(self, times, j: int, out) -> int:
+    def run(self, times, j: int, out, max_steps: int = STEPS_PER_CALL) -> int:
         """As NativeSolver.run: (DONE, CROSSED or BUDGET), the next output index in self.j."""
         from compiler.runtime.native_solver import DONE
 
@@ -164,7 +165,7 @@ class CVodeSolver:
         status = self.lib.pshev_cv_run(
             self.handle, self.t, self.t_bound, _ptr(self.k), _ptr(times), len(times), j,
             _ptr(out), _ptr(self.frozen), len(self.c.relation_slots), _ptr(self.watch),
-            len(self.watch), _ptr(self.ops), self.eps, STEPS_PER_CALL, _ptr(y), _ptr(info))
+            len(self.watch), _ptr(self.ops), self.eps, int(max_steps), _ptr(y), _ptr(info))
         self.t, self.t_old, self.j = float(info[0]), float(info[2]), int(info[3])
         self.h = float(info[1]) or self.h
         self.steps += int(info[4])
@@ -176,6 +177,12 @@ class CVodeSolver:
         if status == DONE:
             self.status = "finished"
         return int(status)
+
+    def counters(self) -> dict:
+        """CVODE's own counters since the last reset (c/cvode.c: pshev_cv_counters)."""
+        out = np.zeros(len(COUNTERS))
+        self.lib.pshev_cv_counters(self.handle, _ptr(out))
+        return dict(zip(COUNTERS, map(int, out)))
 
     def failure(self, status) -> SimulationError:
         code, t = int(self.info[7]), float(self.info[8])
@@ -215,6 +222,8 @@ class CVodeSolver:
         return at
 
 
+COUNTERS = ("steps", "rhs calls", "Jacobian rhs calls", "Jacobians", "LU setups",
+            "error-test failures", "Newton iterations", "Newton failures", "last order")
 _FLAGS_TEXT = {-1: "too much work", -2: "too much accuracy requested",
                -3: "error test failures, or the step became too small",
                -4: "the Newton iteration did not converge", -8: "the rhs failed",

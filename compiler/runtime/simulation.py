@@ -25,11 +25,13 @@ NATIVE_AUTO_MAX_LINES lines (numba's compile time grows faster than
 the code: a 400-inertia chain would take ~40 s), else LSODA; the statistics say why. DOPRI5
 is the Dormand-Prince 5(4) pair (RK45's method) compiled with the model's functions
 (native.py, dopri5.py): whole segments run in machine code, and only events, samples and
-output buffers come back to Python. It detects stiffness (Hairer's test); under auto the
-run is then repeated (StiffSwitch; an explicit answer on a stiff model can be off by far
-more than the tolerance) with CVODE (cvode.py: SUNDIALS' BDF driven from C on the model's C
-library, events handed back as DOPRI5's) where the model has a C library and scikit-sundae
-is installed, else with LSODA, which switches between non-stiff Adams and stiff BDF on its
+output buffers come back to Python. It detects stiffness (Hairer's test); under auto a
+CVODE trial from there (stiffchoice.py) decides: where CVODE costs less per simulated second
+the run is repeated (StiffSwitch; an explicit answer on a stiff model can be off by far more
+than the tolerance) with CVODE (cvode.py: SUNDIALS' BDF driven from C on the model's C
+library, events handed back as DOPRI5's), else DOPRI5 goes on with a note (lightly damped
+modes that the answer must resolve anyway: the compliant plant). Where CVODE cannot run (no
+C library or no scikit-sundae) the run is repeated with LSODA, which switches between non-stiff Adams and stiff BDF on its
 own and uses the generated Jacobian in its stiff phases; the note says which and why.
 `method='DOPRI5'` only notes the stiffness. Explicit methods (DOPRI5, RK45, RK23, DOP853)
 never use a Jacobian; CVODE makes its own by difference quotients; BDF, Radau and LSODA get
@@ -71,9 +73,9 @@ MIN_VECTOR_OUTPUTS = 8  # fewer buffered output points are evaluated one by one
 class StiffSwitch(Exception):
     """Method auto ran DOPRI5 and it detected stiffness at time `t`: run again implicitly."""
 
-    def __init__(self, t: float, native=None):
+    def __init__(self, t: float, native=None, trial=None):
         super().__init__(t)
-        self.t, self.native = t, native
+        self.t, self.native, self.trial = t, native, trial
 
 
 def simulate(compiled, start=None, stop=None, interval=None, tolerance=None, method=None,
@@ -118,9 +120,11 @@ def simulate(compiled, start=None, stop=None, interval=None, tolerance=None, met
         stiff_method, why = _stiff_method(stiff.native)
         how = ("CVODE's BDF on the model's C functions" if stiff_method == CVODE else
                f"{FALLBACK_METHOD} and the generated Jacobian{why}")
+        trial = (f"; {stiff.trial.text()}" if stiff.trial is not None and stiff_method == CVODE
+                 else "")
         notes.append(f"method auto switched to {stiff_method}: {NATIVE} detected "
                      f"stiffness at time {stiff.t:.6g} (its step was limited by stability, "
-                     f"not accuracy), and the run was repeated with {how}")
+                     f"not accuracy){trial}, and the run was repeated with {how}")
         opts["method"] = stiff_method
         return _simulate(compiled, opts, params, progress, event_points, notes, strict_init)
 
@@ -464,6 +468,7 @@ class Integration:
         self.stats = stats
         self.progress = Progress(opts["start"], opts["stop"], progress)
         self.output_wall = 0.0
+        self.kept_dopri5 = False  # method auto kept DOPRI5 after a stiffness detection
         events.zeno_interval, events.zeno_stop = opts["interval"], opts["stop"]
 
     def run(self, x0, times) -> np.ndarray:
@@ -594,11 +599,23 @@ class Integration:
         return k, solver.t, np.array(solver.y, dtype=float), False
 
     def note_stiffness(self, solver) -> None:
-        """Under method auto: run again with CVODE or LSODA (StiffSwitch); else a note, once
-        per run (the check goes off for the rest of the solver's life)."""
-        if self.opts.get("auto"):
-            raise StiffSwitch(solver.t, self.opts.get("native"))
+        """Under method auto: run again with CVODE or LSODA (StiffSwitch) unless a CVODE
+        trial from here (stiffchoice.py) costs more than DOPRI5 goes on costing; else, and
+        when DOPRI5 is kept, a note, once per run (the check goes off for the rest of the
+        run)."""
         solver.stiff_check = 0
+        if self.kept_dopri5:
+            return
+        if self.opts.get("auto"):
+            from compiler.runtime import stiffchoice
+
+            trial = stiffchoice.trial(self, solver)
+            if trial.switch:
+                raise StiffSwitch(solver.t, self.opts.get("native"), trial)
+            self.kept_dopri5 = True
+            self.stats.notes.append(f"method auto kept {NATIVE}: it detected stiffness at "
+                                    f"time {solver.t:.6g}, but {trial.text()}")
+            return
         if not any("stiffness" in n for n in self.stats.notes):
             self.stats.notes.append(f"DOPRI5 detected stiffness at time {solver.t:.6g} (its "
                                     "step was limited by stability, not accuracy); if the "
