@@ -265,3 +265,58 @@ def test_compiled_model_pickles_without_sympy_objects():
     blob = pickle.dumps(c)
     assert b"sympy" not in blob
     assert pickle.loads(blob) == c
+
+
+BRANCH_DIVISION = """model BranchDivision
+  parameter Real rising = 0 "a zero that only the untaken branch divides by";
+  parameter Real a = 3;
+  Real x(start = 0, fixed = true);
+  Real y(start = 0, fixed = true);
+equation
+  der(x) = if time < rising then a*time/rising else a;
+  der(y) = if time < 0.5 then 1 else sqrt(rising - 1)*time + log(rising);
+  annotation(experiment(StopTime = 0.25));
+end BranchDivision;
+"""
+
+
+@pytest.mark.parametrize("method", ["DOPRI5", "LSODA"])
+def test_a_parameter_division_in_an_untaken_branch_is_not_evaluated(tmp_path, method):
+    """Values hoisted out of an if-expression's branch are computed at bind whichever branch
+    is taken: a/rising with rising = 0 stopped the run ('divides by zero') though the branch
+    never applies (the MSL Trapezoid with its default rising = 0 did). Inside a branch only
+    what cannot fail is hoisted now: x = a t, y = t (sqrt and log of negative and zero
+    values sit in the other branch)."""
+    from pshev_dsl import api
+
+    path = tmp_path / "BranchDivision.pshev"
+    path.write_text(BRANCH_DIVISION)
+    res = api.load(str(path)).simulate(method=method, progress=False)
+    np.testing.assert_allclose(res["x"], 3 * res.time, atol=1e-9)
+    np.testing.assert_allclose(res["y"], res.time, atol=1e-9)
+
+
+def test_only_what_cannot_fail_is_hoisted_from_a_branch():
+    from compiler.codegen.lower import may_fail
+
+    a, b, t = sympy.symbols("a b t")
+    assert may_fail(a / b) and may_fail(sympy.sqrt(a)) and may_fail(sympy.log(a))
+    assert may_fail(a ** sympy.Rational(1, 3)) and may_fail(sympy.Function("f")(a))
+    assert not may_fail(a * b + 2 * a ** 2) and not may_fail(a / 2) and not may_fail(
+        sympy.sin(a) * 2 ** a)
+
+
+def test_the_msl_trapezoid_with_its_default_rising_and_falling(tmp_path):
+    """Modelica.Blocks.Sources.Trapezoid(period = 1, width = 0.5), rising = falling = 0 (its
+    defaults): a rectangular pulse; its integral over 2 s is 2 x 0.5."""
+    from pshev_dsl import api
+
+    path = tmp_path / "TrapTest.mo"
+    path.write_text("model TrapTest\n  Modelica.Blocks.Sources.Trapezoid trap(period = 1, "
+                    "width = 0.5);\n  Real x(start = 0, fixed = true);\nequation\n"
+                    "  der(x) = trap.y;\n  annotation(experiment(StopTime = 2));\n"
+                    "end TrapTest;\n")
+    res = api.load(str(path)).simulate(progress=False)
+    assert res["x"][-1] == pytest.approx(1.0, abs=1e-6)
+    on = (res.time % 1.0 > 0.01) & (res.time % 1.0 < 0.49)
+    assert np.all(res["trap.y"][on] == 1.0) and np.all(res["trap.y"][(res.time % 1.0) > 0.51] == 0)

@@ -34,14 +34,12 @@ def test_ordering_by_the_felt_jerk_and_the_improvements_in_each_table3_case(runs
 
 
 @pytest.mark.parametrize("case", [
-    "case1",
-    pytest.param("case2", marks=pytest.mark.xfail(
+    pytest.param("case1", marks=pytest.mark.xfail(
         strict=True, raises=AssertionError,
-        reason="case 2 (2.4 % grade, 3 persons, MI 5 %): TCRL 38.4 against TCRL-ADFC "
-               "38.8 m/s^3 at the first firing (4.278 s; with the session-6 calibration, K_R "
-               "= 0.25 on the driveline Kalman filter, K_C = 1.2; before it the miss was "
-               "case 1's, 41.9 against 42.6: docs/mt.md, section 0)")),
-    "case3"])
+        reason="case 1 (5.7 % grade, C_TI and estimates off): TCRL 41.9 against TCRL-ADFC 42.6 "
+               "m/s^3 at the first firing (4.278 s), where the damper-torque estimate lags "
+               "the combustion's first pulse (docs/mt.md, section 0)")),
+    "case2", "case3"])
 def test_ordering_by_the_raw_jerk_in_each_table3_case(runs, case):
     j = {s: m.jerk_max for s, m in runs[case].items()}
     assert j["BC"] > j["TCRL"] > j["TCRL-ADFC"]

@@ -335,48 +335,69 @@ def _hoist_item(item, const, memo, sink, syms, fresh):
 
 
 def hoist_expr(e, const, memo, sink, syms, fresh):
-    """Replace maximal knowns-only, non-trivial subtrees of `e` by bind-time values."""
+    """Replace maximal knowns-only, non-trivial subtrees of `e` by bind-time values. Inside a
+    branch of an if-expression only what cannot fail is hoisted: bind evaluates its values
+    whichever branch is taken, so `if time < T_rise then a*(time - T0)/rising else a` with
+    rising = 0 (the MSL Trapezoid's default) must not divide at bind (it did, and stopped)."""
     ctx = (const, memo, sink, syms, fresh)
-    new, is_const = _hoist(e, ctx)
-    return _lift(new, is_const, ctx)
+    new, is_const = _hoist(e, ctx, False)
+    return _lift(new, is_const, ctx, False)
 
 
-def _hoist(e, ctx):
-    """(expression with its knowns-only parts hoisted, whether all of it is knowns-only)."""
+def _hoist(e, ctx, branch: bool):
+    """(expression with its knowns-only parts hoisted, whether all of it is knowns-only);
+    `branch`: e is evaluated only under a condition."""
     const = ctx[0]
     if e.is_Symbol:
         return e, e.name in const
     if e.is_Atom:
         return e, True
     if isinstance(e, sympy.Piecewise):
-        pieces = [(_hoist(p.expr, ctx), p.cond) for p in e.args]
+        pieces = [(_hoist(p.expr, ctx, True), p.cond) for p in e.args]
         if all(c for (_, c), _ in pieces) and all(
                 n in const for _, cond in pieces for n in names_in(cond)):
             return e, True
-        return e.func(*[(_lift(x, c, ctx), cond) for (x, c), cond in pieces]), False
+        return e.func(*[(_lift(x, c, ctx, True), cond) for (x, c), cond in pieces]), False
     if not isinstance(e, sympy.Expr):
         return e, all(n in const for n in names_in(e))
-    parts = [_hoist(a, ctx) for a in e.args]
+    parts = [_hoist(a, ctx, branch) for a in e.args]
     if all(c for _, c in parts):
         return e, True
     if e.is_Add or e.is_Mul:
         fixed = [a for a, c in parts if c and not a.is_Number]
         if len(fixed) >= 2 or (fixed and not fixed[0].is_Atom):
-            part = _lift(e.func(*fixed), True, ctx)
+            part = _lift(e.func(*fixed), True, ctx, branch)
             rest = [a for a, c in parts if not (c and not a.is_Number)]
             return e.func(part, *rest), False
-    args = [_lift(a, c, ctx) for a, c in parts]
+    args = [_lift(a, c, ctx, branch) for a, c in parts]
     if all(x is y for x, y in zip(args, e.args)):
         return e, False
     return e.func(*args), False
 
 
-def _lift(e, is_const: bool, ctx):
-    """A knowns-only, non-atomic expression becomes a hoisted symbol."""
-    if is_const and not e.is_Atom:
+def _lift(e, is_const: bool, ctx, branch: bool):
+    """A knowns-only, non-atomic expression becomes a hoisted symbol (in a branch, only one
+    that cannot fail)."""
+    if is_const and not e.is_Atom and not (branch and may_fail(e)):
         const, memo, sink, syms, fresh = ctx
         return _hoisted(e, memo, sink, syms, fresh, const)
     return e
+
+
+_PARTIAL = (sympy.log, sympy.asin, sympy.acos, sympy.acosh, sympy.atanh, sympy.Mod)
+
+
+def may_fail(e) -> bool:
+    """Whether evaluating e can raise for some values: a division by (or a negative or
+    fractional power of) anything but a nonzero number, a function defined on part of the
+    line, a call of a user function."""
+    for a in sympy.preorder_traversal(e):
+        if isinstance(a, sympy.Pow) and not (a.exp.is_Integer and a.exp >= 0) and not (
+                a.base.is_Number and a.base > 0):
+            return True
+        if isinstance(a, _PARTIAL) or isinstance(a, sympy.core.function.AppliedUndef):
+            return True
+    return False
 
 
 def _hoisted(e, memo, sink, syms, fresh, const):
