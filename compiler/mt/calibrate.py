@@ -26,9 +26,9 @@ TRAINING = ({"v_kmh": 40.0, "persons": 2.0, "slope": 0.02, "noise_seed": 101.0},
 
 # The ideal lever's grid. An earlier, wider search on the first drive alone (K_R 0/0.25/0.5,
 # K_C 0/0.3/0.6/0.9, tau_lead 0/2.8 ms; docs/mt.md) never picked K_R = 0.5, K_C below 0.6 or
-# a lead. With the driveline Kalman filter as the ring channel's estimate (session 6) the
-# rule picks K_R = 0.25 and K_C = 1.2; K_C = 1.5 (and 1.8, tried once) is worse, so the
-# optimum lies inside the grid.
+# a lead. K_R = 0.5 and K_C = 1.5 (session 6) put the pick, K_R = 0 and K_C = 0.9, inside the
+# grid. (With the driveline Kalman filter as the ring channel's estimate, dsteSource = 2, the
+# rule picks K_R = 0.25 and K_C = 1.2, 31.34 m/s^3: docs/mt.md section 0.)
 GRID = {
     "rippleModel": (0.0, 1.0),
     "K_R": (0.0, 0.25, 0.5),
