@@ -30,6 +30,35 @@ MATH = {
 }
 
 
+# The built-in functions and operators of Modelica 3.6 (sections 3.7, 10.3, 16.5, 17): the
+# names an evaluator may dispatch on as Modelica. A name the evaluator dispatches on that is
+# not here is a pshev extension (expressions.pshev_only_builtins()), which a bundled model
+# must not call (tests/test_bundled_models_are_modelica.py).
+MODELICA_BUILTINS = frozenset({
+    # 3.7.1 numeric functions and conversion; 3.7.2 event-triggering mathematical functions
+    "abs", "sign", "sqrt", "Integer", "String", "div", "mod", "rem", "ceil", "floor", "integer",
+    # 3.7.3 elementary mathematical functions
+    "sin", "cos", "tan", "asin", "acos", "atan", "atan2", "sinh", "cosh", "tanh", "exp", "log",
+    "log10",
+    # 3.7.4 derivative and special purpose operators with function syntax
+    "der", "delay", "cardinality", "homotopy", "semiLinear", "inStream", "actualStream",
+    "spatialDistribution", "getInstanceName",
+    # 3.7.5 event-related operators with function syntax
+    "initial", "terminal", "noEvent", "smooth", "sample", "pre", "edge", "change", "reinit",
+    # 8.3.7, 8.3.8 assert and terminate
+    "assert", "terminate",
+    # 10.3 array functions
+    "ndims", "size", "scalar", "vector", "matrix", "identity", "diagonal", "zeros", "ones",
+    "fill", "linspace", "min", "max", "sum", "product", "transpose", "outerProduct",
+    "symmetric", "cross", "skew", "cat", "array",
+    # 16.5 clocks and clocked expressions
+    "Clock", "hold", "previous", "subSample", "superSample", "shiftSample", "backSample",
+    "noClock", "interval", "firstTick",
+    # 17 state machines
+    "transition", "initialState", "activeState", "ticksInState", "timeInState",
+})
+
+
 def apply_math(name: str, args: list, span):
     arity, f = MATH[name]
     if len(args) != arity:

@@ -390,6 +390,21 @@ class Evaluator:
         return bi.interpolate(*args, e.span)
 
 
+# ---------------------------------------------------------------------- the built-in names
+def builtin_names() -> frozenset:
+    """Every name `Evaluator._Call` takes as a built-in when no user function of that name is
+    in scope: its `_call_*` operators, the clock operators, the array built-ins and the
+    mathematical functions."""
+    own = {m[len("_call_"):] for m in vars(Evaluator) if m.startswith("_call_")}
+    return frozenset(own | set(clockops.OPERATORS) | set(_more_builtins()) | set(bi.MATH))
+
+
+def pshev_only_builtins() -> frozenset:
+    """The built-ins of pshev that Modelica does not have (docs/language.md): a model that
+    calls one is not Modelica another tool could read."""
+    return builtin_names() - bi.MODELICA_BUILTINS
+
+
 # ---------------------------------------------------------------------- helpers
 def _more_builtins() -> dict:
     from .arraybuiltins import CALLS  # imports this module
