@@ -136,3 +136,19 @@ def test_a_derivative_that_is_not_finite_is_reported_as_dopri5_reports_it(tmp_pa
             m.simulate(method=method, progress=False)
         messages.append(str(e.value))
     assert messages[0] == messages[1] and "not finite" in messages[0], messages
+
+
+def test_cvode_starts_with_steps_far_below_a_femtosecond(tmp_path):
+    """tau*der(x) = 1 - x with tau = 1e-12 s: CVODE's first steps at t = 0 are ~1e-22 s and
+    grow. The stall check is relative to |t| only (a step below 1e-14 s absolute was taken
+    for a stall: Electrical.Analog.Examples.Rectifier stopped at 6e-15 s); the result meets
+    the closed form 1 - exp(-t/tau)."""
+    path = tmp_path / "fast.pshev"
+    path.write_text("model FastStart\n  parameter Real tau = 1e-12;\n"
+                    "  Real x(start = 0, fixed = true);\nequation\n  tau*der(x) = 1 - x;\n"
+                    "end FastStart;\n")
+    res = api.load(str(path)).simulate(method="CVODE", stop=1e-10, interval=1e-12,
+                                       tolerance=1e-8, progress=False)
+    t = np.asarray(res["time"])
+    assert res.stats.method == "CVODE" and len(t) == 101
+    assert np.max(np.abs(np.asarray(res["x"]) - (1 - np.exp(-t / 1e-12)))) < 1e-7

@@ -233,7 +233,7 @@ static int64_t finish(pshev_cv *s, int64_t status, double t, double t_old, int64
 /* status: 0 t_bound reached, 1 a relation changed in the last step, 2 the step budget;
  * -1 a model function failed (info[7] its code, 0 for a derivative that is not finite;
  * info[8] the time), -2 CVODE failed (info[7] its flag), -3 the step size became too small
- * (as DOPRI5's, below 1e-14 relative to t). x: the state at info[0] on return. */
+ * (below 1e-14 relative to |t|). x: the state at info[0] on return. */
 int64_t pshev_cv_run(void *p, double t, double t_bound, const double *k, const double *times,
                      int64_t ntimes, int64_t j, double *out, const int64_t *frozen,
                      int64_t nfrozen, const int64_t *watch, int64_t nwatch, const int64_t *ops,
@@ -265,7 +265,10 @@ int64_t pshev_cv_run(void *p, double t, double t_bound, const double *k, const d
             return finish(s, own ? -1 : -2, tret, t, j, nst0, nfe0, netf0, x, info);
         }
         CVodeGetLastStep(s->mem, &hu);
-        if (!(hu >= 1e-14 * fmax(1.0, fabs(tret))) && tret < t_bound) {
+        /* a stall: the step is below the resolution of t (t + h == t soon); relative to
+         * |t| only, since near t = 0 CVODE's first steps may be far below 1e-14 s
+         * (Electrical.Analog.Examples.Rectifier starts with 6e-15 s) and then grow */
+        if (!(hu >= 1e-14 * fabs(tret)) && tret < t_bound) {
             int own = s->nonfinite;
             info[7] = own ? 0.0 : -3.0;
             info[8] = own ? s->nonfinite_t : tret;
