@@ -30,6 +30,7 @@ FAST = {
     "Modelica.Electrical.Analog.Examples.CauerLowPassAnalog",
     "Modelica.Electrical.Analog.Examples.OpAmps.Adder",
     "Modelica.Mechanics.Translational.Examples.PreLoad",
+    "Modelica.Electrical.Analog.Examples.OpAmps.SchmittTrigger",  # out.v exactly +-15
 }
 
 # example -> what it needs (docs/msl.md says more)
@@ -45,10 +46,6 @@ KNOWN_FAILURES = {
         "starts on the reference's branch (homotopy, UpperLimit), but the strict (noEvent) "
         "Schmitt trigger switches where an integrator stage first passes the fold: period "
         "98.5 ms against 100",
-    "Modelica.Electrical.Analog.Examples.OpAmps.SchmittTrigger":
-        "switches within one output interval of the reference, but opAmp.out.v is +-15 to "
-        "1 ulp (computed through the torn loop) and the rule compares all-integer columns "
-        "exactly",
     "Modelica.Electrical.Analog.Examples.OpAmps.Multivibrator":
         "starts on the reference's branch (homotopy, LowerLimit) with its amplitude, but the "
         "strict (noEvent) trigger switches where an integrator stage first passes the fold: "

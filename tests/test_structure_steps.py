@@ -149,8 +149,47 @@ def test_tearing_prefers_pivots_that_cannot_vanish():
         for d in sympy.preorder_traversal(a.expr):
             if isinstance(d, sympy.Pow) and d.exp.is_negative:
                 assert not d.base.free_symbols & block, a
-    # without the safe solutions the old order divides by v: P = v*i gives i = P/v
+    # where the unsafe pivot is the shorter way to i (P from T directly, R_act through q),
+    # tearing without the safe solutions divides by v: P = v*i gives i = P/v; with them not
+    q = S("q")
+    residuals = (q - (T - Tf), R_act - R * (1 + alpha * q), v - R_act * i, P - v * i,
+                 G * (T - Tf) - P)
+    eqs = [type("E", (), {"residual": r})() for r in residuals]
+    unknowns = [T, R_act, i, q, P]
+    incidence = [r.free_symbols & set(unknowns) for r in residuals]
+
+    def divides_by_v(torn):
+        return any(isinstance(d, sympy.Pow) and d.base == v and d.exp.is_negative
+                   for a in torn.inner for d in sympy.preorder_traversal(a.expr))
     old = Tearing(eqs, unknowns, incidence, explicit_solution).run()
-    assert any(a.target == i and v in a.expr.free_symbols and
-               any(isinstance(d, sympy.Pow) and d.base == v and d.exp.is_negative
-                   for d in sympy.preorder_traversal(a.expr)) for a in old.inner)
+    assert any(a.target == i and a.expr == P / v for a in old.inner)
+    assert not divides_by_v(Tearing(eqs, unknowns, incidence, explicit_solution,
+                                    safe_solution(params)).run())
+
+
+def test_tearing_assigns_each_unknown_from_the_equation_nearest_the_tears():
+    """The loop of MSL OpAmps.SchmittTrigger: v_out = lim(V0*v_in) (saturating at +-15),
+    r1.v = vIn - v_in, i = r1.v/R1, r2.v = R2*i, v_out = v_in - r2.v. With v_in torn, the
+    limiter gives v_out at once; the chain through the resistors would reach v_out three
+    assignments later. The equations are taken first come first served, so v_out is the
+    limiter's value (exactly -15 when saturated, as the reference has it) and the residual is
+    in the chain; taken last come first (as before), v_out was v_in - r2.v, off from -15
+    by rounding (up to 4 ulp), and the limiter was the residual."""
+    v_in, v_out, r1v, i, r2v, vIn = (S(n) for n in ("v_in", "v_out", "r1v", "i", "r2v", "vIn"))
+    V0, R1, R2, vps = 15000.0, 1000.0, 15000.0, 15.0
+    lim = sympy.Piecewise((vps, V0 * v_in > vps), (-vps, V0 * v_in < -vps), (V0 * v_in, True))
+    residuals = (v_out - lim, v_in + r1v - vIn, r1v - R1 * i, r2v - R2 * i, v_out - v_in + r2v)
+    eqs = [type("E", (), {"residual": r})() for r in residuals]
+    unknowns = [v_in, r1v, i, r2v, v_out]
+    incidence = [r.free_symbols & set(unknowns) for r in residuals]
+    torn = Tearing(eqs, unknowns, incidence, explicit_solution).run()
+    assert torn.tears == [v_in] and len(torn.residuals) == 1
+    given = {a.target: a.expr for a in torn.inner}
+    assert given[v_out] == lim and torn.residuals != [0]
+    # the chain's end is the residual: it holds at the saturated solution in floats
+    known = {vIn: -3.3}
+    known[v_in] = (-3.3 * R2 - 15.0 * R1) / (R1 + R2)
+    for a in torn.inner:
+        known[a.target] = float(a.expr.xreplace(known))
+    assert known[v_out] == -15.0
+    assert abs(float(residuals[torn.residuals[0]].xreplace(known))) < 1e-11

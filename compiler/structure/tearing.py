@@ -9,7 +9,9 @@
   unknowns, the result is a smaller `LinearSystem` in the tear variables followed by `Assign`s
   of the others (unless substituting them nests deeply or swells the residuals).
 * Otherwise tearing, Elmqvist-Otter style: equations with a single unsolved unknown that they
-  give explicitly become inner assignments, in order, those with a safe pivot (a number or
+  give explicitly become inner assignments, first come first served (breadth-first from the
+  tear variables, so each unknown comes from the nearest equation: a limiter's `v_out = if
+  ... then vps ...` gives exactly vps, OpAmps.SchmittTrigger), those with a safe pivot (a number or
   parameter coefficient) first: one that divides by a variable coefficient waits until no
   safe one is left (Electrical.Analog.Examples.Resistor: `i` from `v = R_actual*i`, not from
   `LossPower = v*i`, whose v is 0 at t = 0); when none is left, a tear variable is chosen
@@ -20,6 +22,7 @@
 """
 from __future__ import annotations
 
+from collections import deque
 from typing import Mapping, Sequence
 
 import sympy
@@ -207,17 +210,17 @@ class Tearing:
         self.stuck: set = set()  # active equations with one unknown they cannot give explicitly
 
     def run(self) -> "Tearing":
-        queue = [k for k in range(len(self.equations)) if len(self.left[k]) <= 1]
+        queue = deque(k for k in range(len(self.equations)) if len(self.left[k]) <= 1)
         while self.active:
             self.drain(queue)
             if not self.active:
                 break
             if self.take_deferred():
-                queue = []
+                queue = deque()
                 continue
             v = self.choose_tear()
             self.tears.append(v)
-            queue = self.remove(v)
+            queue = deque(self.remove(v))
         self.tears.extend(v for v in self.unknowns if v in self.users)  # neither solved nor torn
         return self
 
@@ -227,9 +230,14 @@ class Tearing:
                                tuple(starts.get(v, 0.0) for v in self.tears),
                                tuple(self.equations), name)
 
-    def drain(self, queue: list) -> None:
+    def drain(self, queue: deque) -> None:
+        """Assign the equations that have one unknown left, first come first served: an
+        equation that gives its unknown directly from the tear variables is used for it
+        before a longer chain of assignments can reach that unknown and leave the equation as
+        a residual (each unknown from the fewest steps, so the least rounding: a limiter's
+        `v_out = if ... then vps ...` gives exactly vps, not v_in - r2.v rounded)."""
         while queue:
-            k = queue.pop()
+            k = queue.popleft()
             if k not in self.active or len(self.left[k]) > 1:
                 continue
             if not self.left[k]:
@@ -247,7 +255,7 @@ class Tearing:
                 continue
             self.assign(k, v, expr, queue)
 
-    def assign(self, k: int, v, expr, queue: list) -> None:
+    def assign(self, k: int, v, expr, queue: deque) -> None:
         self.active.discard(k)
         self.stuck.discard(k)
         self.inner.append(Assign(v, expr, self.equations[k]))
@@ -260,7 +268,7 @@ class Tearing:
             k = self.deferred.pop(0)
             if k in self.active and len(self.left[k]) == 1:
                 (v,) = self.left[k]
-                queue: list = []
+                queue: deque = deque()
                 self.assign(k, v, self.solution(k, v), queue)
                 self.drain(queue)
                 return True
