@@ -43,13 +43,9 @@ KNOWN_FAILURES = {
         "at the stop (0.4285 s) reinit(v, 0) keeps the other states: Dymola's include "
         "springDamper1.v_rel (mass3 stops too), ours mass3.v (mass3 runs into the damper)",
     "Modelica.Electrical.Analog.Examples.OpAmps.SignalGenerator":
-        "starts on the reference's branch (homotopy, UpperLimit), but the strict (noEvent) "
-        "Schmitt trigger switches where an integrator stage first passes the fold: period "
-        "98.5 ms against 100",
-    "Modelica.Electrical.Analog.Examples.OpAmps.Multivibrator":
-        "starts on the reference's branch (homotopy, LowerLimit) with its amplitude, but the "
-        "strict (noEvent) trigger switches where an integrator stage first passes the fold: "
-        "period 49.5 ms against 50",
+        "switches at the reference's times (within 1e-6 s), but the Schmitt trigger's jump is "
+        "no event in pshev (smooth(0, ...) raises none), so our result has no after-row at "
+        "the reference's event instants and out.i's jump is compared there",
 }
 ERRORS = {  # examples that stop with an error message (no result to compare)
     "Modelica.Mechanics.Rotational.Examples.LossyGearDemo2":

@@ -475,6 +475,14 @@ class Integration:
         self.buffer = []
         if self.opts.get("native"):
             self.native_out = np.empty((len(times), self.c.n_states))
+        from compiler.runtime.support import BRANCHES
+
+        # the loops' branches go with the accepted steps (support.Branches); not natively
+        self.branches = self.c.n_states > 0 and not self.opts.get("native") and \
+            any(info[0] == "nonlinear" for info in self.c.systems)
+        if self.branches:
+            BRANCHES.keep()
+            self.commit(self.opts["start"], x0)
         self.output(times[:1], np.asarray(x0, dtype=float)[None, :], values, 0)
         try:
             if self.c.n_states == 0:
@@ -484,7 +492,21 @@ class Integration:
             self.flush(values)
         finally:
             self.progress.close()
+            if self.branches:
+                BRANCHES.release()
         return values
+
+    def commit(self, t, x) -> None:
+        """The loops' solutions at the accepted point (t, x) become the starts of the next
+        step's evaluations (support.Branches)."""
+        from compiler.runtime.support import BRANCHES
+
+        try:
+            self.events.fns["rhs"](t, np.asarray(x, dtype=float))
+        except (ArithmeticError, ValueError) as e:
+            raise model_failure(self.c, e, f"evaluating the model failed at time {t:.10g}") \
+                from None
+        BRANCHES.commit()
 
     def partial(self, times, result, names, stats, parameters, columns):
         """The Result of the rows recorded before a failure (evaluating what is buffered
@@ -501,13 +523,18 @@ class Integration:
         return result(times[:n], names, self.values[:n], stats, parameters, columns)
 
     def output(self, times, states, values, k) -> None:
-        """Output points are buffered per segment: its relations hold for all of them."""
-        self.buffer.append((k, times, states))
+        """Output points are buffered per segment: its relations hold for all of them; with
+        the loops' solutions at the start of their step (support.Branches)."""
+        from compiler.runtime.support import BRANCHES
+
+        self.buffer.append((k, times, states, BRANCHES.committed))
 
     def flush(self, values) -> None:
         """Evaluate the buffered output points (numpy over time where the model allows)."""
         if not self.buffer:
             return
+        if getattr(self, "branches", False):
+            return self.flush_branches(values)
         t0 = _time.perf_counter()
         k = self.buffer[0][0]
         times = np.concatenate([b[1] for b in self.buffer])
@@ -526,6 +553,21 @@ class Integration:
         else:
             record(self.events.fns["outputs"], times, states, values, k, self.c)
         self.filled = max(self.filled, k + len(times))
+        self.output_wall += _time.perf_counter() - t0
+
+    def flush_branches(self, values) -> None:
+        """flush, point by point, each output point from the loops' solutions of its step."""
+        from compiler.runtime.support import BRANCHES
+
+        t0 = _time.perf_counter()
+        now, buffer, self.buffer = BRANCHES.committed, self.buffer, []
+        try:
+            for k, times, states, committed in buffer:
+                BRANCHES.use(committed)
+                record(self.events.fns["outputs"], times, states, values, k, self.c)
+                self.filled = max(self.filled, k + len(times))
+        finally:
+            BRANCHES.use(now)
         self.output_wall += _time.perf_counter() - t0
 
     def without_states(self, times, values) -> None:
@@ -567,11 +609,15 @@ class Integration:
         """Step to the solver's t_bound or to the first state event: (k, t, x, event?)."""
         if self.opts.get("native"):
             return self.advance_native(solver, times, values, k)
+        if self.branches:
+            self.commit(solver.t, solver.y)
         while solver.status == "running":
             self.one_step(solver)
             k, hit = self.step_part(solver, solver.t_old, times, values, k)
             if hit is not None:
                 return (k, *hit, True)
+            if self.branches:
+                self.commit(solver.t, solver.y)
         return k, solver.t, np.array(solver.y, dtype=float), False
 
     def advance_native(self, solver, times, values, k: int):

@@ -93,14 +93,58 @@ def _try(f, z, args):
         return None
 
 
+class Branches:
+    """The solutions the nonlinear loops start from, kept with the integrator's accepted
+    steps (Integration in simulation.py): which of several solutions a loop follows (the
+    branch of a Schmitt trigger) is state the integrator does not see. A Newton iteration
+    starts from the solution at the last accepted step, not from the last evaluation, so
+    a stage, a Jacobian column or a rejected step that passed a fold (and jumped to the other
+    branch) does not move the branch for the evaluations after it; the jump then happens
+    in the step the accepted solution passes the fold in, and the step-size control
+    localizes it (a jump inside a step is a large error estimate)."""
+
+    def __init__(self):
+        self.stores: dict = {}  # id -> every store a Newton call has used (the lists of code)
+        self.committed: dict | None = None  # id -> start values while kept (None: not kept)
+
+    def start(self, store: list) -> list:
+        if self.committed is None:
+            return store
+        key = id(store)
+        if key not in self.stores:
+            self.stores[key] = store
+        return self.committed.get(key, store)
+
+    def keep(self) -> None:
+        """From now on, start from the committed solutions (commit them with `commit`)."""
+        self.stores, self.committed = {}, {}
+
+    def commit(self) -> dict:
+        """The current solutions become the committed starts; returns them (for `use`)."""
+        self.committed = {k: list(s) for k, s in self.stores.items()}
+        return self.committed
+
+    def use(self, committed: dict | None) -> None:
+        if self.committed is not None and committed is not None:
+            self.committed = committed
+
+    def release(self) -> None:
+        self.stores, self.committed = {}, None
+
+
+BRANCHES = Branches()
+
+
 def newton1(f, store: list, args: tuple, info, t) -> float:
-    """One unknown: damped Newton from the last solution; where it fails (a fold of the
-    residual, e.g. positive feedback around a limiter that jumps to its other branch), the
-    nearest sign change of the residual is bracketed and solved by Brent's method."""
+    """One unknown: damped Newton from the last solution (BRANCHES: the last accepted one
+    during integration); where it fails (a fold of the residual, e.g. positive feedback
+    around a limiter that jumps to its other branch), the nearest sign change of the
+    residual is bracketed and solved by Brent's method."""
+    z0 = BRANCHES.start(store)[0]
     try:
-        z = _newton1(f, store[0], args, info, t)
+        z = _newton1(f, z0, args, info, t)
     except SimulationError as failed:
-        z = _bracketed1(f, store[0], args, failed)
+        z = _bracketed1(f, z0, args, failed)
         jumps = BRANCH_JUMPS.setdefault(info[1], [0, t])
         jumps[0] += 1
     store[0] = z
@@ -191,7 +235,7 @@ def newton(f, store: list, args: tuple, info, t) -> list:
     """Damped Newton for n unknowns; f(z, *args) -> (residuals, Jacobian rows)."""
     import numpy as np
 
-    z = np.array(store, dtype=float)
+    z = np.array(BRANCHES.start(store), dtype=float)
     first = _try(f, z.tolist(), args)
     if first is None:
         raise no_convergence(info, t, z, [math.nan] * len(z))
