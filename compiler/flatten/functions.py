@@ -269,6 +269,11 @@ def call_user_function(ctx, call: ast.Call, env: Env, args: list, kwargs: dict):
         return external_call(ctx, scope, call, [(c, lexes[c.name]) for c in inputs],
                              [(c, lexes[c.name]) for c in outputs], values, local_env)
     arguments = [values[c.name] for c in inputs]
+    annotated = _derivative_annotation(scope)
+    if annotated is not None and not getattr(ctx, "plain_inline", False):
+        kept = _kept_call(ctx, scope, call, inputs, outputs, arguments, annotated)
+        if kept is not None:
+            return kept
     try:
         _run_body(ctx, scope, local_env, call)
     except RuntimeLoop:  # a while-loop on run-time values: the function runs at run time
@@ -280,6 +285,98 @@ def call_user_function(ctx, call: ast.Call, env: Env, args: list, kwargs: dict):
                                 f"{', '.join(missing)}", call.span)
     results = tuple(values[c.name] for c in outputs)
     return results[0] if len(results) == 1 else results
+
+
+def _derivative_annotation(scope):
+    """(derivative function name, names without derivatives, order) of a function's
+    `annotation(derivative(...) = f_der)`, or None."""
+    ann = scope.cls.annotation
+    for arg in (ann.arguments if ann is not None else ()):
+        if getattr(arg, "name", None) != "derivative" or arg.modification is None:
+            continue
+        mod = arg.modification
+        if not isinstance(mod.value, ast.ComponentRef):
+            return None
+        without, order = set(), 1
+        for sub in mod.arguments:
+            value = sub.modification.value if sub.modification is not None else None
+            if sub.name in ("noDerivative", "zeroDerivative") and \
+                    isinstance(value, ast.ComponentRef):
+                without.add(value.dotted)
+            elif sub.name == "order" and isinstance(value, ast.Number):
+                order = int(value.value)
+        return mod.value, frozenset(without), order
+    return None
+
+
+NOT_DIFFERENTIATED = ("Integer", "Boolean", "String")
+
+
+def flat_of(values) -> list:
+    return [x for v in values for x in (list(v.ravel()) if is_array(v) else [v])]
+
+
+def _kept_call(ctx, scope, call, inputs, outputs, arguments, annotated):
+    """A call of a function with a derivative annotation: kept as a DerivativeCall with the
+    bodies of f and of its derivative functions over placeholders
+    (compiler/derivative_calls.py); None (inline it as usual) where its inputs are all
+    numbers or it has not one scalar Real output."""
+    from compiler import derivative_calls as dc
+
+    flat = flat_of(arguments)
+    varying = {x for a in flat if isinstance(a, sympy.Basic) for x in a.free_symbols
+               if not ctx.is_parameter(x)}
+    if len(outputs) != 1 or outputs[0].dims or not varying:
+        return None  # a parameter expression is evaluated as it is
+    k = len(dc.ENTRIES)
+    holders, diff, shapes = [], [], []  # placeholders per input; flat indices, shapes of diff.
+    for c, v in zip(inputs, arguments):
+        shape = v.shape if is_array(v) else ()
+        syms = [sympy.Symbol(f"{scope.qualname}#{k}.{c.name}{i}") for i in
+                range(int(np.prod(shape)) if shape else 1)]
+        if c.name not in annotated[1] and c.type_name.dotted not in NOT_DIFFERENTIATED:
+            diff.extend(range(len(flat_of(holders)), len(flat_of(holders)) + len(syms)))
+            shapes.append(shape)
+        holders.append(np.array(syms, dtype=object).reshape(shape) if shape else syms[0])
+    levels, fscope, groups, order = [], scope, [], 0
+    while fscope is not None:
+        args = holders + [g for group in groups for g in group]
+        levels.append((tuple(flat_of(args)), _plain_inline(ctx, fscope, call, args)))
+        nxt = _derivative_annotation(fscope)
+        if nxt is None or (order > 0 and nxt[2] != order + 1):
+            break
+        try:
+            fscope = resolve_class(fscope.parent, nxt[0])
+        except NameLookupError:
+            raise NameLookupError(f"unknown derivative function '{nxt[0].dotted}' of "
+                                  f"'{fscope.qualname}'", call.span) from None
+        order += 1
+        group = []
+        for j, shape in enumerate(shapes):
+            n = int(np.prod(shape)) if shape else 1
+            syms = [sympy.Symbol(f"{scope.qualname}#{k}.d{order}.{j}.{i}") for i in range(n)]
+            group.append(np.array(syms, dtype=object).reshape(shape) if shape else syms[0])
+        groups.append(group)
+    if len(levels) == 1:
+        return None
+    key = dc.register(scope.qualname, levels, len(flat), tuple(diff))
+    return dc.DerivativeCall(sympy.Integer(key), sympy.Integer(0), *flat)
+
+
+def _plain_inline(ctx, scope, call, args):
+    """f(args) inlined, without keeping annotated calls (the bodies of an entry)."""
+    was = getattr(ctx, "plain_inline", False)
+    ctx.plain_inline = True
+    try:
+        comps, inputs, outputs, local_env = bind_arguments(ctx, scope, call, args, {})
+        _run_body(ctx, scope, local_env, call)
+        out = local_env.locals.get(outputs[0].name)
+    finally:
+        ctx.plain_inline = was
+    if out is None:
+        raise TypeMismatchError(f"function '{scope.qualname}' does not assign its output "
+                                f"{outputs[0].name}", call.span)
+    return out
 
 
 def bind_arguments(ctx, scope, call: ast.Call, args: list, kwargs: dict):

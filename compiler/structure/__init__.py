@@ -12,6 +12,7 @@ from __future__ import annotations
 import gc
 from contextlib import contextmanager
 
+from compiler import derivative_calls as dcalls
 from compiler.dae import DAE
 from compiler.structure.alias import eliminate_aliases
 from compiler.structure.blt import sort_blocks
@@ -50,6 +51,9 @@ def causal_model(dae: DAE) -> CausalModel:
     aliases = eliminate_aliases(dae)
     check_balance(aliases.system, (len(dae.equations), len(dae.of_kind("continuous"))))
     reduced = reduce_index(aliases.system)
+    if dcalls.ENTRIES:  # this process kept calls of functions with a derivative annotation:
+        # after index reduction they become their bodies (compiler/derivative_calls.py)
+        dae, aliases = dcalls.inline_dae(dae), dcalls.inline_aliases(aliases)
     selection = select_states(reduced, dae)
     starts, selects = start_equations(reduced, selection.states)
     return CausalModel(

@@ -14,6 +14,8 @@ import dataclasses
 
 import sympy
 
+from compiler import derivative_calls as dcalls
+
 from compiler.dae import DaeEquation, der_symbol
 from compiler.structure.derivatives import partials
 from compiler.structure.matching import maximum_matching
@@ -125,6 +127,23 @@ class IndexReduction:
 
     def time_derivative(self, eq: DaeEquation) -> DaeEquation:
         r = eq.residual
+        text = f"der({eq.text or r})"
+        calls = sorted(r.atoms(dcalls.DerivativeCall), key=sympy.default_sort_key) \
+            if dcalls.ENTRIES else ()
+        if not calls:
+            return dataclasses.replace(eq, residual=self.total(r, eq), text=text)
+        # a call of a function with a derivative annotation: its derivative function's call
+        # (the inputs it names in noDerivative/zeroDerivative are not differentiated)
+        holders = {c: sympy.Dummy(f"call{i}") for i, c in enumerate(calls)}
+        plain = r.xreplace(holders)
+        terms = [self.total(plain, eq)]
+        for c, h in holders.items():
+            terms.append(partials(plain, [h])[h] *
+                         dcalls.time_derivative(c, lambda e: self.total(e, eq)))
+        return dataclasses.replace(eq, residual=sympy.Add(*terms), text=text)
+
+    def total(self, r, eq: DaeEquation):
+        """The time derivative of an expression of `eq`: its partials times the derivatives."""
         symbols = sorted(r.free_symbols, key=lambda s: s.name)
         for s in symbols:
             if s in self.system.inputs and s != self.system.time and s not in self.unknowns:
@@ -133,12 +152,16 @@ class IndexReduction:
                     "which is not available", [eq])
         varying = [s for s in symbols if s == self.system.time or s in self.unknowns]
         derivatives = partials(r, varying)
-        terms = [derivatives[s] if s == self.system.time
-                 else derivatives[s] * self.new_derivative(s) for s in varying]
-        return dataclasses.replace(eq, residual=sympy.Add(*terms), text=f"der({eq.text or r})")
+        return sympy.Add(*[derivatives[s] if s == self.system.time
+                           else derivatives[s] * self.new_derivative(s) for s in varying])
 
     def result(self) -> System:
         s = self.system
+        if dcalls.ENTRIES and any(e.residual.has(dcalls.DerivativeCall)
+                                  for e in self.equations):
+            self.equations = [dataclasses.replace(e, residual=dcalls.inline(e.residual))
+                              for e in self.equations]
+            self.incidence = [incidence_of(e.residual, self.unknowns) for e in self.equations]
         return System(tuple(self.equations), tuple(self.incidence), s.variables,
                       dict(self.derivative), s.attributes, tuple(self.parents), s.parameters,
                       s.inputs, s.time)
