@@ -10,7 +10,16 @@ from pshev_dsl import api, cli
 from pshev_dsl.diagnostics import SimulationError
 
 MODELS = model_path("numbers.pshev")
-CASES = [("DivideAtEvent", "y = 1/d", 56), ("DivideByIf", "y = 1/(if time < 0.5", 63)]
+
+
+def _line_of(text: str) -> int:
+    """The line of numbers.pshev that holds `text` (the models' lines move as it grows)."""
+    lines = open(MODELS).read().splitlines()
+    return next(i for i, line in enumerate(lines, 1) if text in line)
+
+
+CASES = [("DivideAtEvent", "y = 1/d", _line_of("    y = 1/d;")),
+         ("DivideByIf", "y = 1/(if time < 0.5", _line_of("    y = 1/(if time < 0.5"))]
 
 
 @pytest.mark.parametrize("method", ["auto", "LSODA", "RK45", "Radau"])
