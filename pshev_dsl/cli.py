@@ -382,24 +382,54 @@ def _check_model(m, skip_inputs: bool, strict_init: bool = False) -> str:
 
 def _as_part(m, err) -> str | None:
     """Why `err` is no error for a library class, or None if it is one."""
-    from pshev_dsl.diagnostics import InitializationError, ModifierError, StructureError
+    from pshev_dsl.diagnostics import (ArraySizeError, InitializationError, ModifierError,
+                                       SimulationError, StructureError)
     if isinstance(err, ModifierError) and "has no value" in err.message:
         return f"not analysed on its own: {err.message.split(':')[0]}, to be given where it is used"
     from compiler.flatten.clocks import CLOCKED_WHERE_USED
     if isinstance(err, StructureError) and CLOCKED_WHERE_USED in err.message:
         return ("a clocked block: its clock comes from its connectors where it is used, "
                 "not analysed on its own")
+    if isinstance(err, ArraySizeError) and err.message.endswith("out of bounds 1..0"):
+        return ("not analysed on its own: it indexes an array that is empty by default (a "
+                "table to be given where it is used)")
+    connectors = _unconnected_flow_owners(m)
     singular = isinstance(err, StructureError) and "structurally singular" in err.message
-    if not (singular or isinstance(err, InitializationError)):
-        return None
+    if connectors and (singular or isinstance(err, InitializationError)):
+        n = len(m.dae().equations)
+        return (f"{n} equations, balanced; the flows of {', '.join(connectors)} are set where "
+                "it is connected")
+    boundary = _boundary_names(m, err, connectors)
+    if boundary:
+        verb = "gets its value" if len(boundary) == 1 else "get their values"
+        return f"not analysed on its own: {', '.join(boundary)} {verb} where it is connected"
+    if connectors and isinstance(err, SimulationError) and "at time " in err.message:
+        return (f"not analysed on its own: its initial point needs the connections of "
+                f"{', '.join(connectors)} ({err.message.split(':')[0]})")
+    return None
+
+
+def _unconnected_flow_owners(m) -> list:
     flows = [e.origin for e in m.flat().equations
              if e.text.startswith("unconnected flow:") and e.origin.count(".") == 1]
-    connectors = sorted({o.split(".")[0] for o in flows})
-    if not connectors:
-        return None
-    n = len(m.dae().equations)
-    return (f"{n} equations, balanced; the flows of {', '.join(connectors)} are set where "
-            "it is connected")
+    return sorted({o.split(".")[0] for o in flows})
+
+
+def _boundary_names(m, err, connectors) -> list:
+    """The variables a singular or under-determined class leaves open, when every one of
+    them is on its boundary (a top-level input or output, or a variable of a connector whose
+    flows are connected where it is used); else []."""
+    import re
+
+    from pshev_dsl.diagnostics import StructureError
+    if not isinstance(err, StructureError) or not (
+            "under-determined" in err.message or "structurally singular" in err.message):
+        return []
+    names = re.findall(r"`([^`]+)`", err.message.partition("nothing determines")[2])
+    top = {v.name: v for v in m.flat().variables if "." not in v.name}
+    on_edge = [n for n in names if (n in top and top[n].causality in ("input", "output"))
+               or n.split(".")[0] in connectors]
+    return names if names and on_edge == names else []
 
 
 def _what_was_checked(stored, n_checked: int) -> str:

@@ -169,3 +169,24 @@ def test_a_clocked_model_without_a_clock_is_still_an_error(tmp_path, capsys):
     status, _, err = check(capsys, "check", str(path))
     assert status == 2
     assert "cannot be inferred: sample one of its inputs with a clock" in err
+
+
+def test_check_the_msl_classes_that_need_their_use(capsys):
+    """Classes of the bundled MSL that cannot be analysed alone are library classes, each
+    with the reason (they were errors, so `pshev check Modelica` exited 2): an empty default
+    table, conditional inputs bound to internal variables, an inverse-model block, a lossy
+    gear whose initial point needs its flanges connected; the MSL Trapezoid with its default
+    rising = 0 simulates."""
+    status, out, err = check(capsys, "check", "Modelica.Blocks.Sources", "Modelica.Blocks.Tables",
+                             "Modelica.Blocks.Math.InverseBlockConstraints",
+                             "Modelica.Mechanics.Rotational.Components.LossyGear")
+    assert status == 0, err
+    assert "Modelica.Blocks.Tables.CombiTable1Ds: ok as a library class (not analysed on its " \
+           "own: it indexes an array that is empty by default" in out
+    assert "Modelica.Blocks.Sources.SineVariableFrequencyAndAmplitude: ok as a library class " \
+           "(not analysed on its own: amplitude, f get their values where it is connected)" in out
+    assert "InverseBlockConstraints: ok as a library class (not analysed on its own: y1 gets " \
+           "its value where it is connected)" in out
+    assert "LossyGear: ok as a library class (not analysed on its own: its initial point " \
+           "needs the connections of flange_a, flange_b" in out
+    assert "Modelica.Blocks.Sources.Trapezoid: ok (" in out
