@@ -33,11 +33,16 @@ end Bound;
 """
 
 
+def written(factory, name: str, text: str):
+    """The model text as <name>.pshev in a fresh folder."""
+    path = factory.mktemp(name.lower()) / f"{name}.pshev"
+    path.write_text(text)
+    return path
+
+
 @pytest.fixture(scope="module")
 def model(tmp_path_factory):
-    path = tmp_path_factory.mktemp("bindings") / "Bound.pshev"
-    path.write_text(MODEL)
-    return api.load(str(path), model="Bound")
+    return api.load(str(written(tmp_path_factory, "Bound", MODEL)), model="Bound")
 
 
 # (overrides, x(1), s1.y(1), s2.y(1), z(1)): each state grows at its rate 1 or 2 (z at r) for
@@ -81,9 +86,7 @@ end Finals;
 
 @pytest.fixture(scope="module")
 def finals(tmp_path_factory):
-    path = tmp_path_factory.mktemp("finals") / "Finals.pshev"
-    path.write_text(FINAL)
-    return path
+    return written(tmp_path_factory, "Finals", FINAL)
 
 
 def test_a_final_parameter_follows_its_binding(finals):
@@ -131,9 +134,7 @@ end Starts;
 
 @pytest.fixture(scope="module")
 def starts(tmp_path_factory):
-    path = tmp_path_factory.mktemp("starts") / "Starts.pshev"
-    path.write_text(STARTS)
-    return path
+    return written(tmp_path_factory, "Starts", STARTS)
 
 
 def test_a_start_value_given_as_name_start_is_used(starts):
