@@ -2,9 +2,9 @@
 
 The compiled model is compiled once; every run changes parameters only (strategy, j_set, the
 case's mass, slope, controller TI damping and estimation errors), so nothing is recompiled.
-`simulate` is compiler.runtime.simulate with its default method (the native DOPRI5 when numba
-is installed: on the nominal case it gives the maximum jerk of scipy's DOP853 within 2e-5
-m/s^3, in a third of its wall time; LSODA otherwise).
+`simulate` is compiler.runtime.simulate with its default method, auto (the native DOPRI5, on
+the C back end or numba: on the nominal case it gave the maximum jerk of scipy's DOP853 within
+2e-5 m/s^3, in a third of its wall time; LSODA without a native back end).
 """
 from __future__ import annotations
 

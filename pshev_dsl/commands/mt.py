@@ -44,9 +44,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--start", type=float, help="start time (default 3.0 s)")
     parser.add_argument("--stop", type=float, help="stop time (default 5.5 s)")
     parser.add_argument("--method", default=None,
-                        help="integration method (default: auto, the native DOPRI5 when "
-                             "numba is installed, else LSODA; on the compliant plant auto keeps "
-                             "DOPRI5: docs/mt.md)")
+                        help="integration method (default: auto, the native DOPRI5 with the "
+                             "events in C, or numba's without a C compiler, else LSODA; where "
+                             "DOPRI5 detects stiffness, CVODE if a short trial of it is cheaper, "
+                             "which it is not on the compliant plant: docs/mt.md)")
     parser.add_argument("--json", action="store_true", help="print the table as JSON")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     from pshev_dsl.commands.mt_montecarlo import add_arguments as monte_carlo_arguments
