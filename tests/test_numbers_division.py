@@ -46,3 +46,35 @@ def test_the_cli_exits_2_without_a_traceback(name, equation, line, tmp_path, cap
     assert f"numbers.pshev:{line}:" in err and equation in err and "0.5" in err
     assert "partial" in err
     assert 0.495 < read_csv(out)["time"][-1] <= 0.5
+
+
+CLUTCH_BEHIND_A_SPRING = """model ClutchBehindSpring "a clutch between a massless spring end and an inertia"
+  Modelica.Mechanics.Rotational.Components.Inertia ring(J = 0.5, w(start = 5));
+  Modelica.Mechanics.Rotational.Components.SpringDamper shaft(c = 5e3, d = 20);
+  Modelica.Mechanics.Rotational.Components.Clutch clutch(fn_max = 2000);
+  Modelica.Mechanics.Rotational.Components.Inertia vehicle(J = 20, w(start = 0));
+  Modelica.Blocks.Sources.Step press(height = 1, startTime = 0.5);
+equation
+  connect(ring.flange_b, shaft.flange_a);
+  connect(shaft.flange_b, clutch.flange_a);
+  connect(clutch.flange_b, vehicle.flange_a);
+  connect(press.y, clutch.f_normalized);
+  annotation(experiment(StopTime = 1));
+end ClutchBehindSpring;
+"""
+
+
+def test_a_mode_that_needs_another_causalization_is_named(tmp_path):
+    """The clutch's path parameter sa is solved from `tau = if locked then sa*unitTorque else
+    ...` (tau is the spring's): with the clutch free its coefficient is 0. That was "division
+    by zero" with no equation; it names the equation, the variable and why (pshev keeps one
+    causalization for every mode)."""
+    path = tmp_path / "ClutchBehindSpring.mo"
+    path.write_text(CLUTCH_BEHIND_A_SPRING)
+    with pytest.raises(SimulationError) as err:
+        api.load(str(path)).simulate(progress=False)
+    e = err.value
+    assert "division by zero in the equation tau = if locked then sa*unitTorque" in e.message
+    assert "(computing clutch.sa); the equation is solved for clutch.sa, whose coefficient " \
+           "is 0 in this branch of an if-expression" in e.message
+    assert e.span is not None and e.span.file.endswith("Components.pshev")

@@ -22,7 +22,24 @@ def _variable(compiled, exc) -> str | None:
     lines = compiled.source.splitlines()
     text = lines[line - 1] if 0 < line <= len(lines) else ""
     code, sep, comment = text.partition("  # ")
-    return comment.strip() or None if sep else None
+    if sep:
+        return comment.strip() or None
+    return _reader_of(lines, code.partition("=")[0].strip())
+
+
+def _reader_of(lines, target: str) -> str | None:
+    """A value hoisted out of the equations (`_h3 = ...`, no comment): the variable of the
+    first commented line that reads it."""
+    import re
+
+    if not re.fullmatch(r"_h\d+", target):
+        return None
+    use = re.compile(rf"\b{target}\b")
+    for text in lines:
+        code, sep, comment = text.partition("  # ")
+        if sep and use.search(code.partition("=")[2]):
+            return comment.strip() or None
+    return None
 
 
 def _equation(compiled, name):
@@ -41,5 +58,11 @@ def model_failure(compiled, exc, prefix: str) -> SimulationError:
         return SimulationError(text)
     equation, span = _equation(compiled, name)
     what = f"the equation {equation}" if equation else f"the value of {name}"
-    return SimulationError(f"{text} in {what} (computing {name})",
+    why = ""
+    if getattr(exc, "pshev_zoo", False):  # support.division_by_zero: a zero branch
+        why = (f"; the equation is solved for {name}, whose coefficient is 0 in this branch "
+               "of an if-expression: pshev keeps one causalization for every mode, and "
+               "this mode needs another (a mode-dependent causalization is not supported; "
+               "docs/language.md)")
+    return SimulationError(f"{text} in {what} (computing {name}){why}",
                            Span(*span) if span else None)

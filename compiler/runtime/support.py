@@ -27,7 +27,9 @@ def division_by_zero() -> float:
     while the relations are not settled (the first binding reads them all false)."""
     if _LENIENT[0]:
         return math.nan
-    raise ZeroDivisionError("division by zero")
+    error = ZeroDivisionError("division by zero")
+    error.pshev_zoo = True  # failures.model_failure explains it
+    raise error
 
 
 class lenient:
