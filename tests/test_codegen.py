@@ -272,9 +272,11 @@ BRANCH_DIVISION = """model BranchDivision
   parameter Real a = 3;
   Real x(start = 0, fixed = true);
   Real y(start = 0, fixed = true);
+  Real z(start = 0, fixed = true);
 equation
   der(x) = if time < rising then a*time/rising else a;
   der(y) = if time < 0.5 then 1 else sqrt(rising - 1)*time + log(rising);
+  der(z) = if time < 0.5 then 2 else log(rising) "all of it knowns: the relation's value too";
   annotation(experiment(StopTime = 0.25));
 end BranchDivision;
 """
@@ -286,7 +288,10 @@ def test_a_parameter_division_in_an_untaken_branch_is_not_evaluated(tmp_path, me
     is taken: a/rising with rising = 0 stopped the run ('divides by zero') though the branch
     never applies (the MSL Trapezoid with its default rising = 0 did). Inside a branch only
     what cannot fail is hoisted now: x = a t, y = t (sqrt and log of negative and zero
-    values sit in the other branch)."""
+    values sit in the other branch). z's whole if-expression reads knowns only (the value of
+    `time < 0.5` is one): bound, it was computed before the relations were settled, all false
+    at the first binding, and log(0) failed "at the start"; it stays in the equations now:
+    z = 2 t."""
     from pshev_dsl import api
 
     path = tmp_path / "BranchDivision.pshev"
@@ -294,6 +299,7 @@ def test_a_parameter_division_in_an_untaken_branch_is_not_evaluated(tmp_path, me
     res = api.load(str(path)).simulate(method=method, progress=False)
     np.testing.assert_allclose(res["x"], 3 * res.time, atol=1e-9)
     np.testing.assert_allclose(res["y"], res.time, atol=1e-9)
+    np.testing.assert_allclose(res["z"], 2 * res.time, atol=1e-9)
 
 
 def test_only_what_cannot_fail_is_hoisted_from_a_branch():

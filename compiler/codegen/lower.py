@@ -298,7 +298,8 @@ def hoist_steps(prog: Program, steps: list, syms: Symbols, fresh) -> list:
     const, memo, kept = prog.constants, prog.memo, []
     for item in steps:
         if isinstance(item, Step) and names_in(item.expr) <= const and not (
-                item.guard is not None and names_in(item.expr) & _varying(prog)):
+                item.guard is not None and names_in(item.expr) & _varying(prog)) and not (
+                _fails_in_a_branch(item.expr) and names_in(item.expr) & _varying(prog)):
             prog.bind_steps.append(item)
             const.add(item.target)
             continue
@@ -378,10 +379,18 @@ def _hoist(e, ctx, branch: bool):
 def _lift(e, is_const: bool, ctx, branch: bool):
     """A knowns-only, non-atomic expression becomes a hoisted symbol (in a branch, only one
     that cannot fail)."""
-    if is_const and not e.is_Atom and not (branch and may_fail(e)):
+    if is_const and not e.is_Atom and not (branch and may_fail(e)) and not _fails_in_a_branch(e):
         const, memo, sink, syms, fresh = ctx
         return _hoisted(e, memo, sink, syms, fresh, const)
     return e
+
+
+def _fails_in_a_branch(e) -> bool:
+    """An if-expression with a branch that can fail stays where it is evaluated: hoisted,
+    bind would compute it with the relations' values before they are settled (all false at
+    the first binding), `if time < 0.5 then 1 else log(r)` with r = 0 failing at the start."""
+    return any(isinstance(a, sympy.Piecewise) and any(may_fail(p.expr) for p in a.args)
+               for a in sympy.preorder_traversal(e))
 
 
 _PARTIAL = (sympy.log, sympy.asin, sympy.acos, sympy.acosh, sympy.atanh, sympy.Mod)
@@ -441,18 +450,26 @@ def _tree_cse(exprs, symbols):
     """
     counts: dict = {}
 
-    def count(e):
+    def count(e, branch=False):
+        """`branch`: inside an if-expression's branch, where a subtree that can fail (a
+        division, log, sqrt, ...) gets no temporary: a temporary is computed whether the
+        branch applies or not (log(r) shared by two branches failed with r = 0)."""
         if _cheap(e):
             return
         if not isinstance(e, sympy.Expr):  # conditions, (expr, cond) pairs: look inside only
             for a in e.args:
-                count(a)
+                count(a, branch)
+            return
+        inner = branch or isinstance(e, sympy.Piecewise)
+        if branch and may_fail(e):
+            for a in e.args:
+                count(a, inner)
             return
         n = counts.get(e, 0)
         counts[e] = n + 1
         if n == 0:
             for a in e.args:
-                count(a)
+                count(a, inner)
 
     for e in exprs:
         count(e)
