@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass, field
+from functools import lru_cache
 from itertools import count
 
 import sympy
@@ -385,6 +386,7 @@ def _lift(e, is_const: bool, ctx, branch: bool):
     return e
 
 
+@lru_cache(maxsize=65536)
 def _fails_in_a_branch(e) -> bool:
     """An if-expression with a branch that can fail stays where it is evaluated: hoisted,
     bind would compute it with the relations' values before they are settled (all false at
@@ -396,6 +398,7 @@ def _fails_in_a_branch(e) -> bool:
 _PARTIAL = (sympy.log, sympy.asin, sympy.acos, sympy.acosh, sympy.atanh, sympy.Mod)
 
 
+@lru_cache(maxsize=65536)
 def may_fail(e) -> bool:
     """Whether evaluating e can raise for some values: a division by (or a negative or
     fractional power of) anything but a nonzero number, a function defined on part of the
