@@ -14,6 +14,7 @@ from pshev_dsl.diagnostics import PshevError
 FILE = model_path("derivative_annotation.pshev")
 
 
+@pytest.mark.slow  # 21-25 s with an empty cache: three finely sampled callable inputs
 def test_index_three_through_a_call_with_no_derivative_of_its_input():
     """Move's position(u, time) with u a top-level input: inlined, index reduction would
     need der(u[1]), which an input does not have; the annotation gives u[2] and u[3]."""

@@ -386,30 +386,31 @@ def _lift(e, is_const: bool, ctx, branch: bool):
     return e
 
 
-@lru_cache(maxsize=65536)
+@lru_cache(maxsize=1 << 17)
 def _fails_in_a_branch(e) -> bool:
     """An if-expression with a branch that can fail stays where it is evaluated: hoisted,
     bind would compute it with the relations' values before they are settled (all false at
-    the first binding), `if time < 0.5 then 1 else log(r)` with r = 0 failing at the start."""
-    return any(isinstance(a, sympy.Piecewise) and any(may_fail(p.expr) for p in a.args)
-               for a in sympy.preorder_traversal(e))
+    the first binding), `if time < 0.5 then 1 else log(r)` with r = 0 failing at the start.
+    (Recursive and memoised per node, so a large table's Piecewise costs linear time.)"""
+    if isinstance(e, sympy.Piecewise) and any(may_fail(p.expr) for p in e.args):
+        return True
+    return any(_fails_in_a_branch(a) for a in e.args)
 
 
 _PARTIAL = (sympy.log, sympy.asin, sympy.acos, sympy.acosh, sympy.atanh, sympy.Mod)
 
 
-@lru_cache(maxsize=65536)
+@lru_cache(maxsize=1 << 17)
 def may_fail(e) -> bool:
     """Whether evaluating e can raise for some values: a division by (or a negative or
     fractional power of) anything but a nonzero number, a function defined on part of the
     line, a call of a user function."""
-    for a in sympy.preorder_traversal(e):
-        if isinstance(a, sympy.Pow) and not (a.exp.is_Integer and a.exp >= 0) and not (
-                a.base.is_Number and a.base > 0):
-            return True
-        if isinstance(a, _PARTIAL) or isinstance(a, sympy.core.function.AppliedUndef):
-            return True
-    return False
+    if isinstance(e, sympy.Pow) and not (e.exp.is_Integer and e.exp >= 0) and not (
+            e.base.is_Number and e.base > 0):
+        return True
+    if isinstance(e, _PARTIAL) or isinstance(e, sympy.core.function.AppliedUndef):
+        return True
+    return any(may_fail(a) for a in e.args)
 
 
 def _hoisted(e, memo, sink, syms, fresh, const):
