@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from pshev_dsl.diagnostics import SimulationError
+from compiler.runtime.native_solver import CompiledSolver
 
 METHOD = "CVODE"
 STEPS_PER_CALL = 4000
@@ -99,24 +100,17 @@ def _ptr(a: np.ndarray) -> int:
     return a.__array_interface__["data"][0]
 
 
-class CVodeSolver:
+class CVodeSolver(CompiledSolver):
     """CVODE with NativeSolver's attributes and contract (see native_solver.py)."""
 
     def __init__(self, model, events, t0, x0, t_bound, rtol, atol, first_step=None,
                  max_step=math.inf, eps=0.0):
-        from compiler.runtime.native_solver import OPS
-
         self.lib = driver()
-        self.events, self.c = events, events.c
         n = len(x0)
+        self._setup(events, n, first_step, max_step, eps)
         self.n, self.rtol = n, float(rtol) * TOLERANCE_FACTOR
         self.atol = np.ascontiguousarray(np.broadcast_to(
             np.asarray(atol, float) * TOLERANCE_FACTOR, (n,)))
-        self.info = np.zeros(11)
-        self.ops = np.array([OPS[op] for op in self.c.relation_ops] or [0], dtype=np.int64)
-        self.watch = np.array(getattr(events, "state_relations", []), dtype=np.int64)
-        self.frozen = np.zeros(max(1, len(self.c.relation_slots)), dtype=np.int64)
-        self.eps, self.max_step = float(eps), float(max_step)
         rhs = ctypes.cast(model._rhs, ctypes.c_void_p).value
         crossings = ctypes.cast(model._crossings, ctypes.c_void_p).value
         self.model = model  # keeps the library (and the function pointers) alive
@@ -124,9 +118,6 @@ class CVodeSolver:
         if not self.handle:
             raise SimulationError("CVODE could not be set up (out of memory?)")
         self.free = self.lib.pshev_cv_free
-        self.nfev = self.njev = self.nlu = self.steps = self.rejected = 0
-        self.h = float(first_step or 0.0)
-        self._fns = None
         self.reset(t0, x0, t_bound)
 
     def __del__(self):
@@ -134,26 +125,14 @@ class CVodeSolver:
         if handle:
             self.free(handle)
 
-    @property
-    def step_size(self):
-        return self.h or None
-
     def reset(self, t, x, t_bound) -> None:
         """Start again at (t, x) (CVODE's history is dropped), keeping the step size."""
-        self.t, self.y, self.t_old = float(t), np.array(x, dtype=float), None
-        self.t_bound, self.status = float(t_bound), "running"
+        super().reset(t, x, t_bound)
         h0 = min(self.h, t_bound - t) if self.h and t_bound > t else 0.0
         code = self.lib.pshev_cv_reset(self.handle, self.t, _ptr(self.y), self.rtol,
                                        _ptr(self.atol), h0, self.max_step)
         if code != 0:
             raise SimulationError(f"CVODE could not start at time {t:.10g} (code {code})")
-
-    def refresh(self) -> None:
-        fns = self.events.fns
-        if fns is not self._fns:
-            self._fns = fns
-            self.k = np.array(fns["native_knowns"](), dtype=float)
-        self.frozen[:len(self.c.relation_slots)] = self.events.values()
 
     def run(self, times, j: int, out, max_steps: int = STEPS_PER_CALL) -> int:
         """As NativeSolver.run: (DONE, CROSSED or BUDGET), the next output index in self.j."""
@@ -166,11 +145,8 @@ class CVodeSolver:
             self.handle, self.t, self.t_bound, _ptr(self.k), _ptr(times), len(times), j,
             _ptr(out), _ptr(self.frozen), len(self.c.relation_slots), _ptr(self.watch),
             len(self.watch), _ptr(self.ops), self.eps, int(max_steps), _ptr(y), _ptr(info))
-        self.t, self.t_old, self.j = float(info[0]), float(info[2]), int(info[3])
+        self._count(info)
         self.h = float(info[1]) or self.h
-        self.steps += int(info[4])
-        self.rejected += int(info[5])
-        self.nfev += int(info[6])
         self.njev, self.nlu = int(info[9]), int(info[10])
         if status < 0:
             raise self.failure(status)

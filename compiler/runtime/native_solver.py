@@ -22,30 +22,20 @@ OPS = {"<": 0, "<=": 1, ">": 2, ">=": 3}
 DONE, CROSSED, BUDGET, STIFF = 0, 1, 2, 3
 
 
-class NativeSolver:
-    def __init__(self, functions, events, t0, x0, t_bound, rtol, atol, first_step=None,
-                 stiff_check=False, eps=0.0, max_step=math.inf):
-        # the loop: the numba one (dopri5.py), or a C library's (cbackend.CModel: `functions`
-        # is the library, whose own rhs and crossings are inside)
-        self.loop = getattr(functions, "loop", None) or _numba_loop()
-        self.integrate, self.dense = self.loop.integrate, self.loop.dense_eval
-        self.rhs, self.crossings = getattr(functions, "functions", functions)
+class CompiledSolver:
+    """What the compiled solvers share (NativeSolver here, cvode.CVodeSolver): the relations'
+    arrays, the counters, the step size, the knowns of the current binding."""
+
+    def _setup(self, events, n, first_step, max_step, eps) -> None:
         self.events, self.c = events, events.c
-        n = len(x0)
-        self.rtol = float(rtol)
-        self.atol = np.ascontiguousarray(np.broadcast_to(np.asarray(atol, float), (n,)))
-        self.work = np.zeros((self.loop.WORK_ROWS, n))
-        self.info = np.zeros(11)
-        self.g = np.zeros(max(1, len(self.c.relation_names)))
         self.ops = np.array([OPS[op] for op in self.c.relation_ops] or [0], dtype=np.int64)
         self.watch = np.array(getattr(events, "state_relations", []), dtype=np.int64)
         self.frozen = np.zeros(max(1, len(self.c.relation_slots)), dtype=np.int64)
-        self.eps, self.stiff_check = float(eps), int(bool(stiff_check))
+        self.info = np.zeros(11)
+        self.eps, self.max_step = float(eps), float(max_step)
         self.nfev = self.njev = self.nlu = self.steps = self.rejected = 0
         self.h = float(first_step or 0.0)
-        self.max_step = float(max_step)
         self._fns = None
-        self.reset(t0, x0, t_bound)
 
     @property
     def step_size(self):
@@ -65,6 +55,31 @@ class NativeSolver:
         # relation values can change without a rebind (read by when-conditions only)
         self.frozen[:len(self.c.relation_slots)] = self.events.values()
 
+    def _count(self, info) -> None:
+        """Position, next output index and counters from a run's info array."""
+        self.t, self.t_old, self.j = float(info[0]), float(info[2]), int(info[3])
+        self.steps += int(info[4])
+        self.rejected += int(info[5])
+        self.nfev += int(info[6])
+
+
+class NativeSolver(CompiledSolver):
+    def __init__(self, functions, events, t0, x0, t_bound, rtol, atol, first_step=None,
+                 stiff_check=False, eps=0.0, max_step=math.inf):
+        # the loop: the numba one (dopri5.py), or a C library's (cbackend.CModel: `functions`
+        # is the library, whose own rhs and crossings are inside)
+        self.loop = getattr(functions, "loop", None) or _numba_loop()
+        self.integrate, self.dense = self.loop.integrate, self.loop.dense_eval
+        self.rhs, self.crossings = getattr(functions, "functions", functions)
+        n = len(x0)
+        self._setup(events, n, first_step, max_step, eps)
+        self.rtol = float(rtol)
+        self.atol = np.ascontiguousarray(np.broadcast_to(np.asarray(atol, float), (n,)))
+        self.work = np.zeros((self.loop.WORK_ROWS, n))
+        self.g = np.zeros(max(1, len(self.c.relation_names)))
+        self.stiff_check = int(bool(stiff_check))
+        self.reset(t0, x0, t_bound)
+
     def run(self, times, j: int, out) -> int:
         """Integrate on from self.t; fill out[j:...] at the output times passed. Returns the
         status (DONE, CROSSED, BUDGET, STIFF) and leaves the next output index in self.j."""
@@ -75,11 +90,8 @@ class NativeSolver:
                                 j, out,
                                 self.frozen, self.watch, self.ops, self.eps, STEPS_PER_CALL,
                                 self.stiff_check, self.work, info)
-        self.t, self.h, self.t_old, self.j = float(info[0]), float(info[1]), float(info[2]), \
-            int(info[3])
-        self.steps += int(info[4])
-        self.rejected += int(info[5])
-        self.nfev += int(info[6])
+        self._count(info)
+        self.h = float(info[1])
         if status < 0:
             raise self.failure(status)
         if status == DONE:
