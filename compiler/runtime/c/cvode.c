@@ -321,40 +321,30 @@ int64_t pshev_cv_run(void *p, double t, double t_bound, const double *k, const d
     }
 }
 
+/* One crossing function on CVODE's interpolant of the last step (relations.c's illinois). */
+typedef struct {
+    pshev_cv *s;
+    int64_t index;
+} cv_step;
+
+static int cv_crossing_at(void *ctx, double t, double *value)
+{
+    cv_step *c = (cv_step *)ctx;
+    pshev_cv *s = c->s;
+    if (pshev_cv_dense(s, t, s->yi) != 0) return 1;
+    if (s->crossings(t, s->yi, s->k, s->g) != 0) return 1;
+    *value = s->g[c->index];
+    return 0;
+}
+
 /* The earliest time in (a, b] at which relation `index` leaves its frozen truth, on the
- * last step's interpolant: the Illinois search of dopri5.c's pshev_locate. NaN if the
+ * last step's interpolant: relations.c's illinois, as dopri5.c's pshev_locate. NaN if the
  * crossing functions or the interpolation failed. */
 double pshev_cv_locate(void *p, const double *k, int64_t index, int64_t frozen, int64_t op,
                        double a, double b)
 {
     pshev_cv *s = (pshev_cv *)p;
-    double values[2];
     s->k = k;
-    for (int end = 0; end < 2; end++) {
-        double te = end == 0 ? a : b;
-        if (pshev_cv_dense(s, te, s->yi) != 0) return NAN;
-        if (s->crossings(te, s->yi, k, s->g) != 0) return NAN;
-        values[end] = s->g[index];
-    }
-    double ga = values[0], gb = values[1];
-    int side = 0;
-    double tol = 1e-12 * fmax(1.0, fabs(b));
-    for (int it = 0; it < 200; it++) {
-        if (b - a <= tol) break;
-        double m = gb != ga ? b - gb * (b - a) / (gb - ga) : 0.5 * (a + b);
-        if (!(a < m && m < b)) m = 0.5 * (a + b);
-        if (pshev_cv_dense(s, m, s->yi) != 0) return NAN;
-        if (s->crossings(m, s->yi, k, s->g) != 0) return NAN;
-        double gm = s->g[index];
-        if (truth(gm, op) == (frozen != 0)) {
-            a = m, ga = gm;
-            if (side == -1) gb *= 0.5;
-            side = -1;
-        } else {
-            b = m, gb = gm;
-            if (side == 1) ga *= 0.5;
-            side = 1;
-        }
-    }
-    return b;
+    cv_step c = {s, index};
+    return illinois(cv_crossing_at, &c, frozen, op, a, b);
 }

@@ -403,42 +403,31 @@ done:
     return status;
 }
 
+/* The dense output of the last step, as relations.c's illinois reads it. */
+typedef struct {
+    const double *work, *k;
+    double *g, *y, t_old, h;
+    int64_t n, index;
+} dp_step;
+
+static int dp_crossing_at(void *ctx, double t, double *value)
+{
+    dp_step *s = (dp_step *)ctx;
+    dense_at(s->work, s->n, s->t_old, s->h, t, s->y);
+    if (pshev_crossings(t, s->y, s->k, s->g) != 0) return 1;
+    *value = s->g[s->index];
+    return 0;
+}
+
 /* The earliest time in (a, b] at which relation `index` (g op 0) leaves its frozen truth, on
- * the last step's dense output: Illinois false position down to 1e-12 relative, as
- * compiler/runtime/events.py does in Python. NaN if crossings failed. g (one entry per
- * relation) and y (one per state) are scratch. */
+ * the last step's dense output (relations.c's illinois). NaN if crossings failed. g (one
+ * entry per relation) and y (one per state) are scratch. */
 double pshev_locate(const double *work, int64_t n, double t_old, double h, const double *k,
                     double *g, double *y, int64_t index, int64_t frozen, int64_t op, double a,
                     double b)
 {
-    double values[2];
-    for (int end = 0; end < 2; end++) {
-        double te = end == 0 ? a : b;
-        dense_at(work, n, t_old, h, te, y);
-        if (pshev_crossings(te, y, k, g) != 0) return NAN;
-        values[end] = g[index];
-    }
-    double ga = values[0], gb = values[1];
-    int side = 0;
-    double tol = 1e-12 * fmax(1.0, fabs(b));
-    for (int it = 0; it < 200; it++) {
-        if (b - a <= tol) break;
-        double m = gb != ga ? b - gb * (b - a) / (gb - ga) : 0.5 * (a + b);
-        if (!(a < m && m < b)) m = 0.5 * (a + b);
-        dense_at(work, n, t_old, h, m, y);
-        if (pshev_crossings(m, y, k, g) != 0) return NAN;
-        double gm = g[index];
-        if (truth(gm, op) == (frozen != 0)) {
-            a = m, ga = gm;
-            if (side == -1) gb *= 0.5;
-            side = -1;
-        } else {
-            b = m, gb = gm;
-            if (side == 1) ga *= 0.5;
-            side = 1;
-        }
-    }
-    return b;
+    dp_step s = {work, k, g, y, t_old, h, n, index};
+    return illinois(dp_crossing_at, &s, frozen, op, a, b);
 }
 
 /* One evaluation of each model function, for checks against the Python ones. */

@@ -26,3 +26,34 @@ static int relation_changed(const double *g, const int64_t *frozen, const int64_
     return 0;
 }
 
+/* The value of one crossing function at t on a step's interpolant (nonzero: it failed). */
+typedef int (*crossing_at)(void *ctx, double t, double *value);
+
+/* The earliest time in (a, b] at which a relation (g op 0, g from `at`) leaves its frozen
+ * truth: Illinois false position down to 1e-12 relative, as compiler/runtime/events.py does
+ * in Python. NaN if `at` failed. The search of both loops (dopri5.c, cvode.c). */
+static double illinois(crossing_at at, void *ctx, int64_t frozen, int64_t op, double a,
+                       double b)
+{
+    double ga, gb;
+    if (at(ctx, a, &ga) != 0 || at(ctx, b, &gb) != 0) return NAN;
+    int side = 0;
+    double tol = 1e-12 * fmax(1.0, fabs(b));
+    for (int it = 0; it < 200; it++) {
+        if (b - a <= tol) break;
+        double m = gb != ga ? b - gb * (b - a) / (gb - ga) : 0.5 * (a + b);
+        if (!(a < m && m < b)) m = 0.5 * (a + b);
+        double gm;
+        if (at(ctx, m, &gm) != 0) return NAN;
+        if (truth(gm, op) == (frozen != 0)) {
+            a = m, ga = gm;
+            if (side == -1) gb *= 0.5;
+            side = -1;
+        } else {
+            b = m, gb = gm;
+            if (side == 1) ga *= 0.5;
+            side = 1;
+        }
+    }
+    return b;
+}
