@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 from pathlib import Path
 
@@ -170,8 +171,9 @@ class Model:
         params = dict(options.get("params") or {})
         structural = set(self.meta()["structural"]) if params else set()
         structural -= set(self.compiled().constant_names) if structural else set()
-        structural |= self._start_names(params)
+        starts = self._start_names(params)
         mods = {k: _structural_value(k, v) for k, v in params.items() if k in structural}
+        mods.update({k: _start_value(k, params[k]) for k in starts})
         if not mods and not inputs:
             return self, options
         from pshev_dsl.inputs import tables
@@ -401,6 +403,14 @@ def _undriven_note(names) -> str:
     shown = ", ".join(names[:6]) + (", ..." if len(names) > 6 else "")
     return (f"top-level input{'s' * (len(names) > 1)} {shown} not driven: held at the start "
             "value (0 if none); drive them with --input FILE.csv or simulate(inputs=...)")
+
+
+def _start_value(name: str, value) -> float:
+    """A start value given as `NAME.start`: a finite number (a Boolean or an infinite start
+    is refused here, not deep in the flattening)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise UsageError(f"the start value '{name}' needs a finite number, not {value!r}")
+    return float(value)
 
 
 def _structural_value(name: str, value):

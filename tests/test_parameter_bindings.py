@@ -163,3 +163,13 @@ def test_a_compiled_model_refuses_a_start_value_with_the_way_to_give_it(starts):
     with pytest.raises(PshevError, match=r"'x.start' is the start value of x, which the "
                                          r"compiled model has built in: pshev simulate --param"):
         simulate(compiled, params={"x.start": 2.0}, progress=False)
+
+
+@pytest.mark.parametrize("value", [True, float("nan"), float("inf"), "2"])
+def test_a_start_value_that_is_not_a_finite_number_is_refused(starts, value):
+    """x.start=true was a TypeError traceback from the flattening; nan and inf ran into the
+    initialization or the integrator. They are refused, naming the start value."""
+    from pshev_dsl.diagnostics import UsageError
+
+    with pytest.raises(UsageError, match=r"the start value 'x.start' needs a finite number"):
+        api.load(str(starts)).simulate(params={"x.start": value}, progress=False)
